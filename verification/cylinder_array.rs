@@ -97,10 +97,15 @@ enabled = {shifting}
 
 /// Without shifting (at Re = 0.01 the particles barely move, so the lattice stays as
 /// laid out): the resistance converges to Sangani & Acrivos' at first order (measured
-/// -4.2% at 20 spacings across the cell, -2.0% at 40, -1.0% at 80), asserted as within
-/// 3% at 40 and the error falling by at least 1.5 (first order, 2, less a margin); the
+/// -4.0% at 20 spacings across the cell, -2.0% at 40), asserted as within 3% at 40 and
+/// the error falling by at least 1.5 (first order, 2, less a margin); the
 /// surface-integrated force matches the momentum balance to within the surface
-/// quadrature and interpolation error (measured 0.5% and 0.2%; asserted 2%).
+/// quadrature and interpolation error (measured +0.7% and -0.4%; asserted 2%).
+///
+/// This test also decided the Rhie-Chow filter's reach at walls: applied only between
+/// fluid particles (leaving out the pairs with wall and dummy particles, whose pressures
+/// are Neumann copies), the surface force stops converging (+4.2%, +4.4% at 20, 40),
+/// so the filter stays over all pairs as eq. (24) writes it.
 ///
 /// With shifting on (measured, not asserted here): the resistance is as close (-0.9% at
 /// 40, -0.3% at 80) but the surface integral converges more slowly, 0.946 and 0.966 of

@@ -731,6 +731,7 @@ fn predictor(
         }
         let k = dt * pr.nu * 2.0 * geo.lap_l[i];
         let mut diag = 1.0;
+        let frame = boundary::WallFrame::nearest(pp, lists.of(i));
         for q in lists.of(i) {
             let j = q.j as usize;
             let c = operators::laplacian_coeff(geo, i, q, &pp.vol);
@@ -741,7 +742,9 @@ fn predictor(
                 }
                 // No-slip walls and bodies: Morris extrapolation (wall at rest).
                 Kind::Wall | Kind::WallDummy => {
-                    diag += k * c * boundary::no_slip_beta(pp, j, q.dx, q.dy, 0.25 * pr.dx)
+                    diag += k
+                        * c
+                        * boundary::no_slip_beta(pp, frame.as_ref(), j, q.dx, q.dy, 0.25 * pr.dx)
                 }
                 // Inlet and outlet particles: known velocity, moved to the right-hand side.
                 Kind::InletBoundary | Kind::InletDummy | Kind::Outlet => diag += k * c,
