@@ -90,10 +90,12 @@ enum Command {
 }
 
 const VALIDATE_EXAMPLES: &str = "Examples:
-  isph validate cylinder-steady                 # Re = 34 and 40 at dx/D = 0.1 -> paper/cylinder-steady/
-  isph validate cylinder-steady --dx 0.2 --t-end 20 --out /tmp/quick
-  isph validate cylinder-steady --height 40 --compare paper/cylinder-steady-dx0.2
-                                                # blockage 2.5%, beside the dx = 0.2 study
+  isph validate cylinder-steady                 # Re = 34 and 40 at dx/D = 0.1 in the FV
+                                                # reference's domain -> paper/cylinder-steady/
+  isph validate cylinder-steady --dx 0.2 --height 20 --upstream 8 --downstream 16 --out /tmp/quick
+                                                # a small domain (blockage 5%), a minute
+  isph validate cylinder-steady --dx 0.2 --compare paper/cylinder-steady
+                                                # beside the dx = 0.1 study
   isph validate cylinder-steady --report-only   # redraw report.md and figures from results.json
 
 Studies:
@@ -133,13 +135,21 @@ struct ValidateArgs {
     /// Only rewrite report.md and the figures from the results.json of an earlier run.
     #[arg(long)]
     report_only: bool,
-    /// Lateral period H in diameters (blockage D/H) [default: the case file's, 20].
+    /// Lateral period H in diameters (blockage D/H) [default: the case file's, 40].
     #[arg(long, value_name = "H")]
     height: Option<f64>,
     /// CFL number of the time-step control [default: the case file's, 0.2]; the steady
     /// Cd, wake length and separation angle depend on it at first order.
     #[arg(long, value_name = "C")]
     cfl: Option<f64>,
+    /// Distance of the inlet upstream of the cylinder centre, in diameters [default: the
+    /// case file's, 20]; a short one holds the approach flow uniform and raises Cd.
+    #[arg(long, value_name = "L")]
+    upstream: Option<f64>,
+    /// Distance of the outlet downstream of the cylinder centre, in diameters [default:
+    /// the case file's, 40].
+    #[arg(long, value_name = "L")]
+    downstream: Option<f64>,
     /// An earlier study's directory (with results.json) to tabulate beside this one, to
     /// show how the numbers move with resolution or domain; repeatable.
     #[arg(long, value_name = "DIR")]
@@ -212,6 +222,19 @@ fn validate(args: ValidateArgs) -> ExitCode {
             return ExitCode::from(2);
         }
     }
+    for (name, v, min) in [
+        ("--upstream", args.upstream, 5.0),
+        ("--downstream", args.downstream, 8.0),
+    ] {
+        if let Some(l) = v {
+            if !(l.is_finite() && l >= min) {
+                eprintln!(
+                    "error: `{name}` = {l}: must be at least {min} (distance from the cylinder centre in diameters; the flux and p_inf probes and the outlet buffer need the room)"
+                );
+                return ExitCode::from(2);
+            }
+        }
+    }
     let Study::CylinderSteady = args.study;
     let out = args
         .out
@@ -223,6 +246,8 @@ fn validate(args: ValidateArgs) -> ExitCode {
         quiet: args.quiet,
         height: args.height,
         cfl: args.cfl,
+        upstream: args.upstream,
+        downstream: args.downstream,
         compare: args.compare.clone(),
     };
     let done = if args.report_only {

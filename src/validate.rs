@@ -25,10 +25,15 @@ pub struct Options {
     pub t_end: f64,
     pub out: PathBuf,
     pub quiet: bool,
-    /// Lateral period H (the blockage is D/H); None keeps the case file's (20).
+    /// Lateral period H (the blockage is D/H); None keeps the case file's (40).
     pub height: Option<f64>,
     /// CFL number of the time-step control; None keeps the case file's (the default 0.2).
     pub cfl: Option<f64>,
+    /// Distances of the inlet and the outlet from the cylinder centre, in diameters; None
+    /// keeps the case file's (20 and 40). The inlet's uniform velocity holds the flow near
+    /// it uniform, so a short inlet distance raises Cd (see the README's records).
+    pub upstream: Option<f64>,
+    pub downstream: Option<f64>,
     /// Earlier studies (directories with a results.json) to tabulate beside this one.
     pub compare: Vec<PathBuf>,
 }
@@ -85,6 +90,16 @@ pub fn run_one(mut case: Case, opts: &Options) -> std::result::Result<Result, St
         case.domain.y = [-0.5 * h, 0.5 * h];
         for f in &mut case.fluid {
             f.y = case.domain.y;
+        }
+    }
+    if opts.upstream.is_some() || opts.downstream.is_some() {
+        let x = [
+            opts.upstream.map_or(case.domain.x[0], |u| -u),
+            opts.downstream.unwrap_or(case.domain.x[1]),
+        ];
+        case.domain.x = x;
+        for f in &mut case.fluid {
+            f.x = x;
         }
     }
     let re = case.physics.re;
@@ -209,6 +224,8 @@ pub struct FvCase {
     pub source: &'static str,
     /// D over the distance between the slip walls.
     pub blockage: f64,
+    /// Inlet and outlet positions (cylinder centre at 0).
+    pub domain_x: [f64; 2],
     pub cd: f64,
     pub cd_p: f64,
     pub cd_v: f64,
@@ -239,7 +256,11 @@ impl FvReference {
 
 pub fn load_fv_reference(path: &Path) -> Option<FvReference> {
     let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()?;
-    let case = |v: &serde_json::Value, source: &'static str, blockage: f64| -> Option<FvCase> {
+    let case = |v: &serde_json::Value,
+                source: &'static str,
+                blockage: f64,
+                domain_x: [f64; 2]|
+     -> Option<FvCase> {
         let pairs = |key: &str| -> Vec<(f64, f64)> {
             v[key]
                 .as_array()
@@ -253,6 +274,7 @@ pub fn load_fv_reference(path: &Path) -> Option<FvReference> {
         Some(FvCase {
             source,
             blockage,
+            domain_x,
             cd: v["cd"].as_f64()?,
             cd_p: v["cd_pressure"].as_f64().unwrap_or(f64::NAN),
             cd_v: v["cd_viscous"].as_f64().unwrap_or(f64::NAN),
@@ -264,11 +286,17 @@ pub fn load_fv_reference(path: &Path) -> Option<FvReference> {
     };
     Some(FvReference {
         // Blockages as the file's "about" and "domain" entries give them.
-        unbounded: case(&v, "re40-reference.json (OpenFOAM, blockage 0.25%)", 0.0025)?,
+        unbounded: case(
+            &v,
+            "re40-reference.json (OpenFOAM, blockage 0.25%)",
+            0.0025,
+            [-200.0, 300.0],
+        )?,
         confined: case(
             &v["variant_domain20_fine_mesh"],
-            "re40-reference.json, variant_domain20_fine_mesh (OpenFOAM, slip walls at y = +-20, blockage 2.5%)",
+            "re40-reference.json, variant_domain20_fine_mesh (OpenFOAM, x in [-20, 40], slip walls at y = +-20, blockage 2.5%)",
             0.025,
+            [-20.0, 40.0],
         ),
     })
 }
@@ -290,8 +318,15 @@ pub fn report(
     if let Some(r) = results.first() {
         let h = r.domain_y[1] - r.domain_y[0];
         s.push_str(&format!(
-            "Regenerate with `cargo run --release -- validate cylinder-steady --dx {} --height {h} --out <this directory>`{}; `--report-only` redraws it from `results.json`.\n",
+            "Regenerate with `cargo run --release -- validate cylinder-steady --dx {} --height {h} --upstream {} --downstream {}{} --out <this directory>`{}; `--report-only` redraws it from `results.json`.\n",
             r.dx,
+            -r.domain_x[0],
+            r.domain_x[1],
+            if r.cfl == crate::config::schema::default_cfl() {
+                String::new()
+            } else {
+                format!(" --cfl {}", r.cfl)
+            },
             if others.is_empty() {
                 String::new()
             } else {
@@ -357,6 +392,12 @@ pub fn report(
                     note.push_str(&format!(
                         "; the run's blockage is {:.1}%: Cd grows roughly like the blockage, about 1.59 at 5% (validation-targets.md)",
                         100.0 * r.blockage
+                    ));
+                }
+                if r.domain_x != near.domain_x {
+                    note.push_str(&format!(
+                        "; the run's inlet and outlet are at x = {}, {} (FV: {}, {}): a near inlet holds the approach flow uniform and raises Cd (README, validation records)",
+                        r.domain_x[0], r.domain_x[1], near.domain_x[0], near.domain_x[1]
                     ));
                 }
                 v.push((
@@ -688,6 +729,11 @@ mod tests {
                 "confined"
             },
             blockage,
+            domain_x: if blockage < 0.01 {
+                [-200.0, 300.0]
+            } else {
+                [-20.0, 40.0]
+            },
             cd,
             cd_p: 1.0,
             cd_v: 0.5,
@@ -709,7 +755,7 @@ mod tests {
             re,
             dx,
             cfl: 0.2,
-            domain_x: [-8.0, 16.0],
+            domain_x: [-20.0, 40.0],
             domain_y: [-10.0, 10.0],
             blockage,
             particles: 1000,
@@ -790,8 +836,19 @@ mod tests {
             md.contains("| `paper/coarse` | 40 | 0.2 | 0.2 | 5.0% | 1000 | 1.750 |"),
             "{md}"
         );
-        // At the reference's own blockage no caveat, and no unbounded row twice.
-        let md = report(&[result(40.0, 0.1, 0.0025, 1.5)], Some(&f), &[], &[]);
+        // A domain other than the reference's is said.
+        let mut short = result(40.0, 0.1, 0.025, 1.6);
+        short.domain_x = [-8.0, 16.0];
+        let md = report(&[short], Some(&f), &[], &[]);
+        assert!(
+            md.contains("| 40 | Cd vs FV | 1.600 | 1.544 | +3.6% | confined; the run's inlet and outlet are at x = -8, 16 (FV: -20, 40)"),
+            "{md}"
+        );
+        assert!(md.contains("--upstream 8 --downstream 16"), "{md}");
+        // At the reference's own blockage and domain no caveat, and no unbounded row twice.
+        let mut unbounded = result(40.0, 0.1, 0.0025, 1.5);
+        unbounded.domain_x = [-200.0, 300.0];
+        let md = report(&[unbounded], Some(&f), &[], &[]);
         assert!(
             md.contains("| 40 | Cd vs FV | 1.500 | 1.500 | +0.0% | unbounded |"),
             "{md}"
