@@ -500,17 +500,19 @@ pub fn report(
 /// given with `--compare`, one row per run.
 fn resolution_table(results: &[Result], others: &[(String, Vec<Result>)]) -> String {
     let mut s = String::from(
-        "\n## Resolution and domain\n\n| study | Re | dx/D | CFL | blockage | particles | Cd | Cd pressure | Cd viscous | L/D | separation (deg) |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "\n## Resolution and domain\n\n| study | Re | dx/D | CFL | x range | blockage | particles | Cd | Cd pressure | Cd viscous | L/D | separation (deg) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let all = std::iter::once(("this report".to_string(), results))
         .chain(others.iter().map(|(n, r)| (format!("`{n}`"), r.as_slice())));
     for (name, rs) in all {
         for r in rs {
             s.push_str(&format!(
-                "| {name} | {} | {} | {} | {:.1}% | {} | {:.3} | {:.3} | {:.3} | {} | {} |\n",
+                "| {name} | {} | {} | {} | [{}, {}] | {:.1}% | {} | {:.3} | {:.3} | {:.3} | {} | {} |\n",
                 r.re,
                 r.dx,
                 r.cfl,
+                r.domain_x[0],
+                r.domain_x[1],
                 100.0 * r.blockage,
                 r.particles,
                 r.mean_cd,
@@ -833,7 +835,7 @@ mod tests {
         );
         assert!(md.contains("## Resolution and domain"), "{md}");
         assert!(
-            md.contains("| `paper/coarse` | 40 | 0.2 | 0.2 | 5.0% | 1000 | 1.750 |"),
+            md.contains("| `paper/coarse` | 40 | 0.2 | 0.2 | [-20, 40] | 5.0% | 1000 | 1.750 |"),
             "{md}"
         );
         // A domain other than the reference's is said.

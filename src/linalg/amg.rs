@@ -1573,9 +1573,13 @@ pub(crate) mod sph {
     }
 
     /// The Re = 40 cylinder case (inlet, outlet with p = 0, periodic sides,
-    /// a cylinder body) at spacing `dx` (0.1: about 48k particles).
+    /// a cylinder body) at spacing `dx`, in the short domain x in [-8, 16],
+    /// y in [-10, 10] to keep the tests quick (0.1: about 50k particles).
     pub fn cylinder(dx: f64) -> Simulation {
-        let text = crate::validate::RE40.replace("dx = 0.1", &format!("dx = {dx:e}"));
+        let text = crate::validate::RE40
+            .replace("dx = 0.1", &format!("dx = {dx:e}"))
+            .replace("x = [-20.0, 40.0]", "x = [-8.0, 16.0]")
+            .replace("y = [-20.0, 20.0]", "y = [-10.0, 10.0]");
         Simulation::new(parse_case(&text, "amg-cylinder.toml").unwrap())
     }
 
