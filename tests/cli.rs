@@ -190,6 +190,39 @@ fn bad_case_exits_2_naming_the_key() {
     fs::remove_dir_all(&dir).unwrap();
 }
 
+/// Bad `validate` options exit 2 naming the option, the value and what is allowed,
+/// before anything runs or is written.
+#[test]
+fn bad_validate_options_exit_2_naming_the_option() {
+    let dir = temp_dir("bad-validate");
+    let out = dir.join("report");
+    for (flag, value, allowed) in [
+        ("--dx", "0", "must be in (0, 0.5]"),
+        ("--height", "2", "must be at least 5"),
+        ("--cfl", "1.5", "must be in (0, 1]"),
+        ("--upstream", "3", "must be at least 5"),
+        ("--downstream", "7", "must be at least 8"),
+    ] {
+        let o = isph(
+            &[
+                "validate",
+                "cylinder-steady",
+                flag,
+                value,
+                "--out",
+                arg(&out),
+            ],
+            &dir,
+        );
+        assert_exit(&o, 2);
+        let err = stderr(&o);
+        assert!(err.contains(&format!("`{flag}` = {value}")), "{err}");
+        assert!(err.contains(allowed), "{err}");
+        assert!(!out.exists(), "nothing written for a bad option");
+    }
+    fs::remove_dir_all(&dir).unwrap();
+}
+
 #[test]
 fn diverged_run_exits_3_with_summary() {
     let dir = temp_dir("diverged");
