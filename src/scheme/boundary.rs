@@ -145,9 +145,10 @@ enabled = false
     }
 
     /// Morris's tangent line: the distance of every fluid particle near the cylinder in
-    /// front of it is its true distance from the circle, to the angular mismatch of the
-    /// nearest boundary particle (at most half the angular spacing delta, an error of at
-    /// most r delta^2 / 8 ... r delta^2 / 2); every wall-side particle lies behind it.
+    /// front of it is its true distance from the circle, up to the angle a between the
+    /// particle and its nearest boundary particle: r (1 - cos a) <= r delta^2 / 8, as
+    /// a is at most half the angular spacing delta. Every wall-side particle lies behind
+    /// the line.
     /// Measured along the wall-side particle's own normal instead (the old rule), the
     /// distance of a fluid particle from a wall line at angle phi away is short by
     /// r (1 - cos phi), which over the support makes it vanish or turn negative.
@@ -168,7 +169,7 @@ enabled = false
             };
             let r = p.x[i].hypot(p.y[i]);
             let d_true = r - 0.5;
-            let tol = r * delta * delta / 2.0;
+            let tol = r * delta * delta / 8.0 + 1e-12;
             assert!(
                 (f.d_fluid() - d_true).abs() <= tol,
                 "particle at r = {r}: tangent-line distance {} against {d_true} (tol {tol})",
