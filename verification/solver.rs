@@ -228,6 +228,49 @@ fn taylor_green_energy_decays_at_the_viscous_rate() {
     );
 }
 
+/// Periodic Taylor-Green, no Dirichlet row: the pressure equation is singular and its
+/// Laplacian is not symmetric, so a pinned row used to collect the whole inconsistency
+/// of the source as an uncorrected divergence at one particle (`scheme::compatibility`).
+/// Measured at dx = 0.02, cfl = 0.25, shifting and Rhie-Chow off: with the pin, max
+/// |div u| grew from 3.2e-3 at step 1 to 8.7e-2 at step 8, on the pinned particle
+/// (it followed the pin when the pin was moved); with the pinned row closed it stays at
+/// 1.6e-3 to 3.4e-3 over ten steps. Bound: 1e-2, three times that (the lattice
+/// disorder of ten steps), which the pinned-row growth passed at step 4 (1.4e-2).
+#[test]
+fn periodic_pressure_equation_leaves_no_divergence_at_a_pinned_row() {
+    let mut c = case(&load("taylor-green.toml"));
+    c.time.cfl = 0.25;
+    c.shifting.enabled = false;
+    c.rhie_chow.enabled = false;
+    let mut sim = Simulation::new(c);
+    for _ in 0..10 {
+        let d = sim.advance().unwrap().max_div;
+        assert!(d < 1e-2, "step {}: max_div {d}", sim.step);
+    }
+}
+
+/// Taylor-Green at dx = 0.02 and cfl = 0.25 (dt = 0.0065) through the squeeze at the
+/// hyperbolic stagnation points (the lattice there closes as exp(-2 pi t)): with the
+/// shifting limit of the time step (`scheme::time_step`) the run passes t = 0.3 with
+/// the max speed within 2% of exp(-8 pi^2 t / Re). Without it the shift overshot the
+/// nearest spacing once particles came within 0.4 dx, and every cfl >= 0.19 blew up at
+/// t = 0.17 (time step collapsed). Measured with the limit: 1.1% at t = 0.3.
+#[test]
+fn taylor_green_survives_the_squeeze_at_cfl_025() {
+    let mut c = case(&load("taylor-green.toml"));
+    c.time.cfl = 0.25;
+    let mut sim = Simulation::new(c);
+    let nu = sim.params.nu;
+    while sim.t < 0.3 {
+        let st = sim
+            .advance()
+            .unwrap_or_else(|e| panic!("step {} t {}: {e}", sim.step, sim.t));
+        let decay = (-8.0 * PI * PI * nu * sim.t).exp();
+        let err = (st.max_speed - decay).abs() / decay;
+        assert!(err < 0.02, "t {}: max-speed error {err}", sim.t);
+    }
+}
+
 /// Small-amplitude standing wave (a/d = 0.02) in a tank of length L = 2, depth d = 1,
 /// mode k = pi/L: the period of the surface elevation at the left wall is within 2% of
 /// linear theory, omega^2 = g k tanh(k d).

@@ -232,7 +232,17 @@ pub struct Time {
     /// Body-force number: dt <= force_number * sqrt(h / |g|) (Monaghan 1992 force condition).
     #[serde(default = "default_force_number")]
     pub force_number: f64,
-    /// Fixed time step; overrides the CFL and force conditions when set.
+    /// With `[shifting]` on, a third condition: the shift of section 2.9 is an explicit
+    /// step of size C U dt on the pair repulsion r_avg^2/r, stable while
+    /// dt <= r^3 V_i / (m C U r_avg^2 V_j) over every pair (m = 2 for two fluid
+    /// particles, 1 against a wall particle; C_fs at the free surface). Derived in
+    /// `scheme::time_step::shifting_limit`; it binds only where the flow squeezes
+    /// particles together (Taylor-Green at dx = 0.02: down to dt 0.0022 near t = 0.17,
+    /// against the CFL step 0.0065).
+    /// The viscous term is implicit (eq. 10) and sets no limit; the pressure gradient
+    /// of the predictor is explicit, but the projection of the same step corrects it
+    /// (incremental projection), so it sets none of its own either.
+    /// Fixed time step; overrides the CFL, force and shifting conditions when set.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dt: Option<f64>,
     /// Stop after this many steps even before t_end (0: no limit).

@@ -2,9 +2,11 @@
 
 pub mod assemble;
 pub mod boundary;
+pub mod compatibility;
 pub mod free_surface;
 pub mod open_boundary;
 pub mod shifting;
+pub mod time_step;
 
 use crate::config::{Case, OutletPressure, Preconditioner as PrecondKind};
 use crate::diagnostics::forces::{self, ForceCoefficients, Surface};
@@ -286,6 +288,11 @@ impl Simulation {
         let g = (self.params.gx.powi(2) + self.params.gy.powi(2)).sqrt();
         if g > 0.0 {
             dt = dt.min(self.case.time.force_number * (self.params.h / g).sqrt());
+        }
+        if self.case.shifting.enabled {
+            let sh =
+                time_step::shifting_limit(p, &self.period, &self.case.shifting, self.params.u_ref);
+            dt = dt.min(sh);
         }
         dt
     }
@@ -935,11 +942,12 @@ fn pressure_increment(
             0.0
         };
     });
+    let mut mean = 0.0;
     if !has_dirichlet {
         let (s, c) = (0..n)
             .filter(|&i| active[i] && i != pin)
             .fold((0.0, 0usize), |(s, c), i| (s + rhs[i], c + 1));
-        let mean = s / c.max(1) as f64;
+        mean = s / c.max(1) as f64;
         for i in 0..n {
             if active[i] && i != pin {
                 rhs[i] -= mean;
@@ -948,7 +956,23 @@ fn pressure_increment(
     }
     dp.fill(0.0);
     let pc = preconditioner(&a, pk, "pressure")?;
-    let st = solve(&a, pc.as_ref(), rhs, dp, opts, ws, "pressure")?;
+    let mut st = solve(&a, pc.as_ref(), rhs, dp, opts, ws, "pressure")?;
+    if !has_dirichlet && pin != usize::MAX {
+        let pin_rhs = -div[pin] / dt - mean;
+        let solve1 = |b: &[f64], x: &mut [f64]| solve(&a, pc.as_ref(), b, x, opts, ws, "pressure");
+        let (st2, _) = compatibility::close_pinned_row(
+            p,
+            lists,
+            geo,
+            &active,
+            pin,
+            pin_rhs,
+            dp,
+            &mut Vec::new(),
+            solve1,
+        )?;
+        st.iterations += st2.iterations;
+    }
     // Dummies share their boundary particle's increment; inactive walls stay.
     for i in 0..n {
         if p.kind[i].is_dummy() {

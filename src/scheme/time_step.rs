@@ -1,0 +1,87 @@
+//! Time-step criteria of the explicit parts of the step (see `config::schema::Time`).
+
+use crate::config::Shifting;
+use crate::neighbours::{max_support, CellGrid};
+use crate::particles::{Kind, Particles, Periodicity};
+use rayon::prelude::*;
+
+/// Stability limit of the explicit shift (section 2.9, eqs. 32-34).
+///
+/// The shift dr_i = -a R_i, a = C U dt, is one explicit gradient step on the pair
+/// repulsion r_avg^2 / r (R_i is its gradient, weighted by V_j / V_i). Along the line of
+/// a pair at distance r its stiffness is 2 r_avg^2 / r^3, and both particles move when
+/// j is fluid, so a perturbation of the pair's separation is multiplied by
+/// 1 - 2 m a r_avg^2 V_j/V_i / r^3 per step (m = 2 for a fluid neighbour, 1 for a fixed
+/// wall particle). The step stays stable, |1 - ...| <= 1, while
+///     a <= r^3 V_i / (m r_avg^2 V_j),   i.e.   dt <= r^3 V_i / (m C U r_avg^2 V_j),
+/// over every pair (C_fs for a free-surface particle). On the initial lattice this is
+/// about 4 dx / (C U), far above the CFL step; it binds where the flow squeezes
+/// particles together (a hyperbolic stagnation point squeezes the lattice as
+/// exp(-strain rate * t)), and there the shift overshot: in Taylor-Green at dx = 0.02
+/// the largest |dr_i| reached 0.4 of i's nearest spacing at 0.41 dx and 3 a step later,
+/// and the run blew up at t = 0.17 for every cfl >= 0.19 (`verification/solver.rs`).
+/// Pair distances are taken at the current positions (a fresh cell search), so the
+/// limit depends only on the state between steps.
+pub fn shifting_limit(p: &Particles, period: &Periodicity, shifting: &Shifting, u_ref: f64) -> f64 {
+    let c = shifting.coefficient;
+    let c_fs = c * shifting.free_surface_factor;
+    let support = max_support(&p.h);
+    let grid = CellGrid::build(&p.x, &p.y, support, period);
+    let s2 = support * support;
+    (0..p.len())
+        .into_par_iter()
+        .filter(|&i| p.kind[i] == Kind::Fluid)
+        .map(|i| {
+            let coef = if p.is_free_surface(i) { c_fs } else { c };
+            if coef <= 0.0 || u_ref <= 0.0 {
+                return f64::INFINITY;
+            }
+            // Eq. (32) over the real neighbours, and the pair that binds.
+            let (mut sum_rv, mut sum_v) = (0.0, 0.0);
+            let mut worst = f64::INFINITY; // min over j of r^3 / (m V_j)
+            grid.for_each_near(p.x[i], p.y[i], |k| {
+                let j = k as usize;
+                if j == i {
+                    return;
+                }
+                let (dx, dy) = period.min_image(p.x[j] - p.x[i], p.y[j] - p.y[i]);
+                let r2 = dx * dx + dy * dy;
+                if r2 >= s2 || r2 == 0.0 {
+                    return;
+                }
+                let r = r2.sqrt();
+                sum_rv += r * p.vol[j];
+                sum_v += p.vol[j];
+                let m = if p.kind[j] == Kind::Fluid { 2.0 } else { 1.0 };
+                worst = worst.min(r2 * r / (m * p.vol[j]));
+            });
+            if sum_v == 0.0 {
+                return f64::INFINITY;
+            }
+            let r_avg = sum_rv / sum_v;
+            worst * p.vol[i] / (coef * u_ref * r_avg * r_avg)
+        })
+        .reduce(|| f64::INFINITY, f64::min)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two fluid particles alone at distance r, equal volumes: r_avg = r and m = 2, so
+    /// the limit is r^3 / (2 C U r^2) = r / (2 C U).
+    #[test]
+    fn a_lone_pair_sits_at_the_edge() {
+        let mut p = Particles::default();
+        let r = 0.01;
+        p.push(Kind::Fluid, 0.0, 0.0, 1e-4, 0.013);
+        p.push(Kind::Fluid, r, 0.0, 1e-4, 0.013);
+        let period = Periodicity::default();
+        let sh = Shifting {
+            coefficient: 0.05,
+            ..Shifting::default()
+        };
+        let dt = shifting_limit(&p, &period, &sh, 1.0);
+        assert!((dt - r / (2.0 * 0.05)).abs() < 1e-12 * dt, "dt {dt}");
+    }
+}
