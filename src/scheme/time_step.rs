@@ -71,12 +71,12 @@ mod tests {
     /// Two fluid particles alone at distance r, equal volumes: r_avg = r and m = 2, so
     /// the limit is r^3 / (2 C U r^2) = r / (2 C U).
     #[test]
-    fn a_lone_pair_sits_at_the_edge() {
+    fn a_lone_pair_limit_is_r_over_2_c_u() {
         let mut p = Particles::default();
         let r = 0.01;
         p.push(Kind::Fluid, 0.0, 0.0, 1e-4, 0.013);
         p.push(Kind::Fluid, r, 0.0, 1e-4, 0.013);
-        let period = Periodicity::default();
+        let period = Periodicity::none();
         let sh = Shifting {
             coefficient: 0.05,
             ..Shifting::default()
