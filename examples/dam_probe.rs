@@ -1,0 +1,126 @@
+//! Dam-break probe: run the collapsing column and print per-step diagnostics: max speed,
+//! the fastest particle and its kind of neighbours, free-surface count, lowest fluid y,
+//! fluid volume.
+//!
+//!     cargo run --release --example dam_probe -- DX T_END [CFL]
+
+use isph::config::parse_case;
+use isph::particles::Kind;
+use isph::scheme::Simulation;
+
+fn main() {
+    let a: Vec<String> = std::env::args().skip(1).collect();
+    let dx: f64 = a.first().map_or(0.02, |s| s.parse().unwrap());
+    let t_end: f64 = a.get(1).map_or(3.0, |s| s.parse().unwrap());
+    let text =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/cases/dam-break.toml"))
+            .unwrap();
+    let mut case = parse_case(&text, "dam.toml").unwrap();
+    case.resolution.dx = dx;
+    case.time.t_end = t_end;
+    if let Some(c) = a.get(2) {
+        case.time.cfl = c.parse().unwrap();
+    }
+    let mut sim = Simulation::new(case);
+    let every = std::env::var("EVERY")
+        .ok()
+        .map_or(20, |s| s.parse().unwrap());
+    let vol0: f64 = (0..sim.particles.len())
+        .filter(|&i| sim.particles.kind[i] == Kind::Fluid)
+        .map(|i| sim.particles.vol[i])
+        .sum();
+    let t0 = std::time::Instant::now();
+    while sim.t < t_end - 1e-12 {
+        let st = match sim.advance() {
+            Ok(s) => s,
+            Err(e) => {
+                println!("FAILED at t {:.4} step {}: {e}", sim.t, sim.step);
+                std::process::exit(1);
+            }
+        };
+        if sim.step.is_multiple_of(every) {
+            if std::env::var("LOC").is_ok() {
+                sim.refresh_neighbours(false);
+                let p = &sim.particles;
+                let mut d = vec![0.0; p.len()];
+                isph::operators::divergence(&p.u, &p.v, &p.vol, &sim.lists, &sim.geo, &mut d);
+                let k = (0..p.len())
+                    .filter(|&i| p.kind[i] == Kind::Fluid && !p.is_free_surface(i))
+                    .max_by(|&a, &b| d[a].abs().total_cmp(&d[b].abs()))
+                    .unwrap();
+                let kinds: Vec<String> = sim
+                    .lists
+                    .of(k)
+                    .iter()
+                    .map(|q| {
+                        let j = q.j as usize;
+                        format!(
+                            "{:?}{}",
+                            p.kind[j],
+                            if p.is_free_surface(j) && p.kind[j] == Kind::Fluid {
+                                "*"
+                            } else {
+                                ""
+                            }
+                        )
+                    })
+                    .collect();
+                let nfs = kinds.iter().filter(|s| s.ends_with('*')).count();
+                let nwall = kinds.iter().filter(|s| s.starts_with("Wall")).count();
+                println!(
+                    "  max div {:.3e} at ({:.3},{:.3}) p {:.3} nb {} fs-nb {nfs} wall-nb {nwall}",
+                    d[k],
+                    p.x[k],
+                    p.y[k],
+                    p.p[k],
+                    kinds.len()
+                );
+            }
+            if std::env::var("WALLS").is_ok() {
+                let p = &sim.particles;
+                let (mut n_all_fs, mut pmax, mut pmin) = (0, f64::MIN, f64::MAX);
+                for i in 0..p.len() {
+                    if p.kind[i] != Kind::Wall {
+                        continue;
+                    }
+                    let fl: Vec<usize> = sim
+                        .lists
+                        .of(i)
+                        .iter()
+                        .map(|q| q.j as usize)
+                        .filter(|&j| p.kind[j] == Kind::Fluid)
+                        .collect();
+                    if !fl.is_empty() && fl.iter().all(|&j| p.is_free_surface(j)) {
+                        n_all_fs += 1;
+                        pmax = pmax.max(p.p[i]);
+                        pmin = pmin.min(p.p[i]);
+                    }
+                }
+                println!("  walls seeing only free-surface fluid: {n_all_fs}, p in [{pmin:.3}, {pmax:.3}]");
+            }
+            let p = &sim.particles;
+            let k = (0..p.len())
+                .filter(|&i| p.kind[i] == Kind::Fluid)
+                .max_by(|&a, &b| p.u[a].hypot(p.v[a]).total_cmp(&p.u[b].hypot(p.v[b])))
+                .unwrap();
+            let ymin = (0..p.len())
+                .filter(|&i| p.kind[i] == Kind::Fluid)
+                .map(|i| p.y[i])
+                .fold(f64::MAX, f64::min);
+            let xmax = (0..p.len())
+                .filter(|&i| p.kind[i] == Kind::Fluid)
+                .map(|i| p.x[i])
+                .fold(f64::MIN, f64::max);
+            println!(
+                "step {:5} t {:.4} dt {:.5} umax {:.3} at ({:.3},{:.3}) fs {} p {:.3} | max_div {:.2e} fs_count {} ymin {:.4} xmax {:.3} vol_err {:.2e} wall {:.0}s",
+                sim.step, sim.t, st.dt, st.max_speed, p.x[k], p.y[k], p.is_free_surface(k), p.p[k],
+                st.max_div, st.free_surface, ymin, xmax, st.fluid_volume / vol0 - 1.0, t0.elapsed().as_secs_f64()
+            );
+        }
+    }
+    println!(
+        "DONE t {:.4} wall {:.0}s",
+        sim.t,
+        t0.elapsed().as_secs_f64()
+    );
+}
