@@ -98,6 +98,28 @@ fn main() {
                 }
                 println!("  walls seeing only free-surface fluid: {n_all_fs}, p in [{pmin:.3}, {pmax:.3}]");
             }
+            if let Ok(id) = std::env::var("TRACK") {
+                let id: u64 = id.parse().unwrap();
+                let p = &sim.particles;
+                if let Some(i) =
+                    (0..p.len()).find(|&i| p.id[i] as u64 == id && p.kind[i] == Kind::Fluid)
+                {
+                    let walls: Vec<String> = sim
+                        .lists
+                        .of(i)
+                        .iter()
+                        .filter(|q| p.kind[q.j as usize] == Kind::Wall)
+                        .map(|q| format!("{:.2}", p.p[q.j as usize]))
+                        .collect();
+                    let nf = sim
+                        .lists
+                        .of(i)
+                        .iter()
+                        .filter(|q| p.kind[q.j as usize] == Kind::Fluid)
+                        .count();
+                    println!("  track {id}: ({:.4},{:.4}) u ({:.3},{:.3}) p {:.3} fs {} fluid-nb {nf} wall p {:?}", p.x[i], p.y[i], p.u[i], p.v[i], p.p[i], p.is_free_surface(i), walls);
+                }
+            }
             let p = &sim.particles;
             let k = (0..p.len())
                 .filter(|&i| p.kind[i] == Kind::Fluid)

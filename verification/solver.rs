@@ -271,6 +271,35 @@ fn taylor_green_survives_the_squeeze_at_cfl_025() {
     }
 }
 
+/// Collapsing column (cases/dam-break.toml) at dx = 0.04: the bed ahead of the column
+/// has no fluid and no pressure row until the front reaches it. It used to keep the
+/// hydrostatic value it was set up with (rho g H = 2 under a column of height 2), and
+/// the front hit a pressure step of 2 over one spacing: particles at the toe reached
+/// speed 13 and one left through the bed at t = 0.63. With dry walls at p = 0
+/// (`boundary::dry_walls_to_zero`) the run passes t = 1 with the front below twice
+/// the shallow-water front speed 2 sqrt(g H) (measured: max speed 1.6 by t = 1).
+#[test]
+fn dam_break_front_meets_a_dry_bed_at_zero_pressure() {
+    let mut c = case(
+        &std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/cases/dam-break.toml"))
+            .unwrap(),
+    );
+    c.resolution.dx = 0.04;
+    let mut sim = Simulation::new(c);
+    let bound = 2.0 * 2.0 * (2.0f64).sqrt();
+    while sim.t < 1.0 {
+        let st = sim
+            .advance()
+            .unwrap_or_else(|e| panic!("step {} t {}: {e}", sim.step, sim.t));
+        assert!(
+            st.max_speed < bound,
+            "t {}: max speed {}",
+            sim.t,
+            st.max_speed
+        );
+    }
+}
+
 /// Small-amplitude standing wave (a/d = 0.02) in a tank of length L = 2, depth d = 1,
 /// mode k = pi/L: the period of the surface elevation at the left wall is within 2% of
 /// linear theory, omega^2 = g k tanh(k d).

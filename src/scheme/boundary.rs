@@ -1,6 +1,6 @@
 //! Wall boundary conditions (paper section 2.3): boundary particles and their dummies.
 
-use crate::neighbours::Pair;
+use crate::neighbours::{NeighbourLists, Pair};
 use crate::particles::{Kind, Particles, Periodicity, NO_LINK};
 
 /// Dummy pressure (section 2.3): a dummy takes its boundary particle's pressure,
@@ -31,6 +31,30 @@ pub fn update_dummies(p: &mut Particles, period: &Periodicity, gx: f64, gy: f64)
             Kind::Fluid | Kind::InletBoundary | Kind::Outlet => {}
         }
     }
+}
+
+/// Dry walls (section 2.3 with eq. 13): a wall boundary particle with no fluid in its
+/// support has no row in the pressure equation, so its pressure is never updated, yet
+/// it re-enters the explicit grad p^n of the predictor (eq. 10) the moment fluid
+/// arrives. The fluid that arrives at a dry wall is a free-surface front (p = 0), so
+/// the consistent value is p = 0. Left as it was, a dry wall kept the hydrostatic
+/// value of the column it was set up under or last saw (in the dam break the bed ahead
+/// of the column starts at rho g H = 2), and the front hit a pressure step of 2 over
+/// one spacing (test in `verification/solver.rs`). Returns how many walls were dry.
+pub fn dry_walls_to_zero(p: &mut Particles, lists: &NeighbourLists) -> usize {
+    let mut dry = 0;
+    for i in 0..p.len() {
+        if p.kind[i] == Kind::Wall
+            && !lists
+                .of(i)
+                .iter()
+                .any(|q| p.kind[q.j as usize] == Kind::Fluid)
+        {
+            p.p[i] = 0.0;
+            dry += 1;
+        }
+    }
+    dry
 }
 
 /// The tangent line of Morris, Fox & Zhu (1997, section 3) for fluid particle i: the

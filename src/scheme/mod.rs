@@ -352,6 +352,7 @@ impl Simulation {
                 }
             }
         }
+        boundary::dry_walls_to_zero(p, &self.lists);
         boundary::update_dummies(p, &self.period, self.params.gx, self.params.gy);
 
         let s = &mut self.scratch;
