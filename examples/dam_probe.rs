@@ -76,6 +76,39 @@ fn main() {
                     kinds.len()
                 );
             }
+            if std::env::var("NEG").is_ok() {
+                let p = &sim.particles;
+                let (mut rows, mut worst, mut worst_at) = (0, 0.0f64, (0.0, 0.0, 0usize));
+                for i in 0..p.len() {
+                    // Rows of the pressure equation: interior fluid, walls that see fluid.
+                    let fluid_row = p.kind[i] == Kind::Fluid && !p.is_free_surface(i);
+                    let wall_row = p.kind[i] == Kind::Wall
+                        && sim
+                            .lists
+                            .of(i)
+                            .iter()
+                            .any(|q| p.kind[q.j as usize] == Kind::Fluid);
+                    if !fluid_row && !wall_row {
+                        continue;
+                    }
+                    let cs: Vec<f64> = sim
+                        .lists
+                        .of(i)
+                        .iter()
+                        .map(|q| isph::operators::laplacian_coeff(&sim.geo, i, q, &p.vol))
+                        .collect();
+                    let pos: f64 = cs.iter().filter(|c| **c > 0.0).sum();
+                    let neg: f64 = -cs.iter().filter(|c| **c < 0.0).sum::<f64>();
+                    if neg > 0.0 {
+                        rows += 1;
+                    }
+                    if pos > 0.0 && neg / pos > worst {
+                        worst = neg / pos;
+                        worst_at = (p.x[i], p.y[i], cs.len());
+                    }
+                }
+                println!("  rows with negative Laplacian weights: {rows}, worst neg/pos {worst:.3} at ({:.3},{:.3}) nb {}", worst_at.0, worst_at.1, worst_at.2);
+            }
             if std::env::var("WALLS").is_ok() {
                 let p = &sim.particles;
                 let (mut n_all_fs, mut pmax, mut pmin) = (0, f64::MIN, f64::MAX);
