@@ -304,3 +304,30 @@ fn shifting_never_moves_a_free_surface_particle_outward() {
     }
     assert!(seen > 60);
 }
+
+/// Sheets one and two particles thick (periodic along x, so they have no ends): every
+/// particle is on the free surface. In the middle of such a sheet the neighbours sit
+/// symmetrically along it, so the kernel-sum normal and the colour gradient both
+/// vanish; the detection used to give up there and keep the previous colour
+/// (interior), which left pressure rows with 5 free-surface neighbours out of 6 in the
+/// dam-break toe (p reached +-2000 there before the run blew up).
+#[test]
+fn thin_sheets_are_all_free_surface() {
+    for layers in [1, 2] {
+        let sites: HashSet<(i32, i32)> = (0..40)
+            .flat_map(|a| (0..layers).map(move |b| (a, b)))
+            .collect();
+        let period = Periodicity {
+            xmin: -0.5 * DX,
+            xmax: 39.5 * DX,
+            ymin: 0.0,
+            ymax: 0.0,
+            periodic_x: true,
+            periodic_y: false,
+        };
+        let mut s = build(&at(&sites), period);
+        detect_all(&mut s);
+        let missed: Vec<(i32, i32)> = sites.difference(&flagged_sites(&s)).cloned().collect();
+        assert!(missed.is_empty(), "{layers} layers: not flagged {missed:?}");
+    }
+}

@@ -23,6 +23,24 @@ const GRAD_ZERO: f64 = 1e-9;
 /// that sum is zero up to lattice disorder; a free-surface particle has it of order 1.
 const NORMAL_MIN: f64 = 0.05;
 
+/// Unit eigenvector of a symmetric 2x2 matrix [m11, m12, m22] for its smallest
+/// eigenvalue.
+fn min_eigenvector(m: &[f64; 3]) -> (f64, f64) {
+    let lambda = min_eigenvalue(m);
+    // Rows of (M - lambda I) are orthogonal to the eigenvector; use the larger one.
+    let (r1, r2) = ((m[0] - lambda, m[1]), (m[1], m[2] - lambda));
+    let (a, b) = if r1.0.hypot(r1.1) >= r2.0.hypot(r2.1) {
+        r1
+    } else {
+        r2
+    };
+    let len = a.hypot(b);
+    if len == 0.0 {
+        return (1.0, 0.0);
+    }
+    (-b / len, a / len)
+}
+
 /// Update the colour of every fluid particle (eq. 6: 0 at the free surface, 1 inside)
 /// and return the outward unit normal of each free-surface particle ((0,0) elsewhere).
 ///
@@ -31,7 +49,8 @@ const NORMAL_MIN: f64 = 0.05;
 /// catch surfaces that open away from tracked ones, particles whose min eigenvalue of
 /// M_i is below the threshold (Marrone et al. 2010, step 1).
 /// Step 2: normal n = -G sum grad W V (Marrone et al. 2010) where that sum is clearly
-/// non-zero, else n = -grad c/|grad c| (eq. 8); scan: i is at the surface unless a neighbour lies in the umbrella-shaped
+/// non-zero, else n = -grad c/|grad c| (eq. 8), else (a sheet one particle thick) both
+/// ways along the eigenvector of M_i's smallest eigenvalue; scan: i is at the surface unless a neighbour lies in the umbrella-shaped
 /// region around the axis n: for |x_ij| >= sqrt(2) R, inside the circle of radius R about
 /// T = x_i + R n; for |x_ij| < sqrt(2) R, inside the square |n_perp . x_jT| + |n . x_jT| < R.
 /// Non-candidates keep their colour (step 2 of section 2.4).
@@ -77,30 +96,39 @@ pub fn detect(
             // particles carry c = 1, and the ghosts of section 2.9 would follow it.
             let (bx, by) = apply_sym(&geo.g[i], ax, ay);
             let bm = (bx * bx + by * by).sqrt();
-            let (nx, ny) = if bm * h > NORMAL_MIN {
-                (-bx / bm, -by / bm)
+            // Where neither gives a direction (the middle of a sheet one particle thick:
+            // its neighbours sit symmetrically along it and both sums vanish), the
+            // support is truncated across the axis of M's smallest eigenvalue: scan
+            // both ways along it. Keeping the old colour there left sheets interior.
+            let axis = if bm * h > NORMAL_MIN {
+                [(-bx / bm, -by / bm), (0.0, 0.0)]
             } else if by_colour {
-                (-gcx / gmag, -gcy / gmag)
+                [(-gcx / gmag, -gcy / gmag), (0.0, 0.0)]
             } else {
-                return (colour[i], [0.0, 0.0]);
+                let (ex, ey) = min_eigenvector(&geo.m[i]);
+                [(ex, ey), (-ex, -ey)]
             };
             // Points exactly on the edge of the scan region (a lattice neighbour at 45
             // degrees to n) count as inside: the 1e-9 margin makes that decision stable.
             let edge = r * (1.0 + 1e-9);
-            let (tx, ty) = (r * nx, r * ny);
-            let occupied = lists.of(i).iter().any(|q| {
-                let (jx, jy) = (q.dx - tx, q.dy - ty);
-                if q.r2() >= 2.0 * r * r {
-                    jx * jx + jy * jy < edge * edge
-                } else {
-                    (jx * ny - jy * nx).abs() + (jx * nx + jy * ny).abs() < edge
+            for (nx, ny) in axis {
+                if nx == 0.0 && ny == 0.0 {
+                    continue;
                 }
-            });
-            if occupied {
-                (1.0, [0.0, 0.0])
-            } else {
-                (0.0, [nx, ny])
+                let (tx, ty) = (r * nx, r * ny);
+                let occupied = lists.of(i).iter().any(|q| {
+                    let (jx, jy) = (q.dx - tx, q.dy - ty);
+                    if q.r2() >= 2.0 * r * r {
+                        jx * jx + jy * jy < edge * edge
+                    } else {
+                        (jx * ny - jy * nx).abs() + (jx * nx + jy * ny).abs() < edge
+                    }
+                });
+                if !occupied {
+                    return (0.0, [nx, ny]);
+                }
             }
+            (1.0, [0.0, 0.0])
         })
         .collect();
     for (i, (c, nn)) in new.into_iter().enumerate() {
