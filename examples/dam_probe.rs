@@ -21,6 +21,12 @@ fn main() {
     if let Some(c) = a.get(2) {
         case.time.cfl = c.parse().unwrap();
     }
+    if std::env::var("NOSHIFT").is_ok() {
+        case.shifting.enabled = false;
+    }
+    if std::env::var("NORC").is_ok() {
+        case.rhie_chow.enabled = false;
+    }
     let mut sim = Simulation::new(case);
     let every = std::env::var("EVERY")
         .ok()
@@ -30,6 +36,8 @@ fn main() {
         .map(|i| sim.particles.vol[i])
         .sum();
     let t0 = std::time::Instant::now();
+    let mut prev_colour: std::collections::HashMap<u64, f64> = Default::default();
+    let mut flips_total = 0usize;
     while sim.t < t_end - 1e-12 {
         let st = match sim.advance() {
             Ok(s) => s,
@@ -38,6 +46,23 @@ fn main() {
                 std::process::exit(1);
             }
         };
+        {
+            let p = &sim.particles;
+            for i in 0..p.len() {
+                if p.kind[i] == Kind::Fluid {
+                    let old = prev_colour.insert(p.id[i] as u64, p.colour[i]);
+                    if old.is_some_and(|c| c != p.colour[i]) {
+                        flips_total += 1;
+                    }
+                }
+            }
+        }
+        if sim.step.is_multiple_of(every) && std::env::var("FLIPS").is_ok() {
+            println!(
+                "  free-surface flag changes so far: {flips_total} ({:.0} per unit time)",
+                flips_total as f64 / sim.t
+            );
+        }
         if sim.step.is_multiple_of(every) {
             if std::env::var("LOC").is_ok() {
                 sim.refresh_neighbours(false);
