@@ -239,9 +239,11 @@ pub struct Time {
     /// `scheme::time_step::shifting_limit`; it binds only where the flow squeezes
     /// particles together (Taylor-Green at dx = 0.02: down to dt 0.0022 near t = 0.17,
     /// against the CFL step 0.0065).
-    /// The viscous term is implicit (eq. 10) and sets no limit; the pressure gradient
-    /// of the predictor is explicit, but the projection of the same step corrects it
-    /// (incremental projection), so it sets none of its own either.
+    /// The viscous term is implicit (eq. 10) and sets no limit. The pressure gradient of
+    /// the predictor is explicit, but its feedback through the incremental projection
+    /// multiplies a pressure error by a factor per step that does not depend on dt
+    /// (it depends on how far the pressure Laplacian is from div(grad) of the corrected
+    /// operators), so no dt condition can hold it; none is imposed.
     /// Fixed time step; overrides the CFL, force and shifting conditions when set.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dt: Option<f64>,
