@@ -1,0 +1,172 @@
+#!/usr/bin/env python3
+"""Output equivalence of two builds of isph (issue 9: a restructure must not change results).
+
+    scripts/equivalence.py make    BASE [--bin PATH]   run the cases, store outputs in BASE
+    scripts/equivalence.py check   BASE [--bin PATH]   run the cases again, compare with BASE
+    scripts/equivalence.py compare BASE OTHER          compare two stored output trees
+
+The cases are shortened copies of cases/demo.toml, the four cases in cases/verification/
+and a small Re = 40 cylinder (from validation/cylinder-re40.toml), run one after another
+with RAYON_NUM_THREADS=1 (the thread count is fixed so that a reduction order cannot
+differ between the two runs). Compared:
+  - frames/*.vtu, frames.pvd, picture.png, case.resolved.toml: byte for byte;
+  - summary.json: byte for byte once the wall-clock fields (wall_seconds,
+    steps_per_second) are removed;
+  - steps.csv, forces.csv: same header, and every cell read back as the same f64
+    (so a change of number formatting alone passes, any change of value fails).
+timings.csv is wall-clock only and is not compared.
+
+To build BASE from a commit: `git worktree add /tmp/isph-base <commit>`, then
+`cargo build --release` there and `make BASE --bin /tmp/isph-base/target/release/isph`.
+"""
+import json
+import os
+import re
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+# (name, source case, {section: {key: value}}): values are TOML literals.
+CASES = [
+    ("demo", "cases/demo.toml", {"time": {"t_end": "1.2"}, "output": {"frame_interval": "0.4"}}),
+    ("hydrostatic-tank", "cases/verification/hydrostatic-tank.toml",
+     {"time": {"t_end": "0.4"}, "output": {"frame_interval": "0.1"}}),
+    ("poiseuille", "cases/verification/poiseuille.toml",
+     {"time": {"t_end": "0.4"}, "output": {"frame_interval": "0.1"}}),
+    ("standing-wave", "cases/verification/standing-wave.toml",
+     {"time": {"t_end": "0.4"}, "output": {"frame_interval": "0.1"}}),
+    ("taylor-green", "cases/verification/taylor-green.toml",
+     {"time": {"t_end": "0.1"}, "output": {"frame_interval": "0.025"}}),
+    ("cylinder-re40-short", "validation/cylinder-re40.toml",
+     {"domain": {"x": "[-5.0, 12.0]", "y": "[-5.0, 5.0]"},
+      "fluid": {"x": "[-5.0, 12.0]", "y": "[-5.0, 5.0]"},
+      "resolution": {"dx": "0.2"},
+      "time": {"t_end": "3.0"},
+      "output": {"frame_interval": "1.0"}}),
+]
+
+WALL_CLOCK = {"wall_seconds", "steps_per_second"}
+
+
+def edit_case(text, overrides):
+    """Replace `key = value` lines inside the given [section]s (or [[section]]s)."""
+    out, section, seen = [], None, set()
+    for line in text.splitlines():
+        m = re.match(r"^\s*\[\[?([A-Za-z_.-]+)\]?\]\s*$", line)
+        if m:
+            section = m.group(1)
+        else:
+            m = re.match(r"^(\s*)([A-Za-z_]+)\s*=", line)
+            if m and section in overrides and m.group(2) in overrides[section]:
+                line = f"{m.group(1)}{m.group(2)} = {overrides[section][m.group(2)]}"
+                seen.add((section, m.group(2)))
+        out.append(line)
+    want = {(s, k) for s, kv in overrides.items() for k in kv}
+    missing = want - seen
+    if missing:
+        sys.exit(f"case override not applied (key absent): {sorted(missing)}")
+    return "\n".join(out) + "\n"
+
+
+def run_cases(binary, dest):
+    dest.mkdir(parents=True, exist_ok=True)
+    env = dict(os.environ, RAYON_NUM_THREADS="1", ISPH_LOG="warn")
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, src, ov in CASES:
+            case = Path(tmp) / f"{name}.toml"
+            case.write_text(edit_case((ROOT / src).read_text(), ov))
+            out = dest / name
+            r = subprocess.run([str(binary), "run", str(case), "--out", str(out), "--force", "-q"],
+                               env=env)
+            print(f"{name}: exit {r.returncode}", flush=True)
+
+
+def csv_equal(a, b):
+    la, lb = a.read_text().splitlines(), b.read_text().splitlines()
+    if len(la) != len(lb):
+        return f"{len(la)} vs {len(lb)} lines"
+    if la[:1] != lb[:1]:
+        return "headers differ"
+    for n, (ra, rb) in enumerate(zip(la[1:], lb[1:]), start=2):
+        ca, cb = ra.split(","), rb.split(",")
+        if len(ca) != len(cb):
+            return f"line {n}: {len(ca)} vs {len(cb)} cells"
+        for k, (x, y) in enumerate(zip(ca, cb)):
+            try:
+                same = float(x) == float(y) or (x == y)
+            except ValueError:
+                same = x == y
+            if not same:
+                return f"line {n} column {k}: {x} vs {y}"
+    return None
+
+
+def summary_text(path):
+    d = json.loads(path.read_text())
+    for k in WALL_CLOCK:
+        d.pop(k, None)
+    return json.dumps(d, indent=1)
+
+
+def compare(base, other):
+    bad = 0
+    for name, _, _ in CASES:
+        b, o = base / name, other / name
+        files = sorted(p.relative_to(b) for p in b.rglob("*") if p.is_file())
+        others = sorted(p.relative_to(o) for p in o.rglob("*") if p.is_file()) if o.exists() else []
+        diffs = []
+        for extra in sorted(set(files) ^ set(others)):
+            if extra.parts[0] != "checkpoints":
+                diffs.append(f"{extra}: only in one tree")
+        checked = 0
+        for rel in files:
+            if rel not in others or rel.parts[0] == "checkpoints" or rel.name == "timings.csv":
+                continue
+            fb, fo = b / rel, o / rel
+            if rel.name in ("steps.csv", "forces.csv"):
+                why = csv_equal(fb, fo)
+            elif rel.name == "summary.json":
+                why = None if summary_text(fb) == summary_text(fo) else "differs (less wall clock)"
+            else:
+                why = None if fb.read_bytes() == fo.read_bytes() else "bytes differ"
+            checked += 1
+            if why:
+                diffs.append(f"{rel}: {why}")
+        print(f"{name}: {checked} files compared, {len(diffs)} differ")
+        for d in diffs:
+            print(f"    {d}")
+        bad += len(diffs)
+        if checked == 0:
+            print("    nothing compared")
+            bad += 1
+    return bad
+
+
+def main():
+    args = sys.argv[1:]
+    if len(args) < 2 or args[0] not in ("make", "check", "compare"):
+        sys.exit(__doc__)
+    binary = ROOT / "target/release/isph"
+    if "--bin" in args:
+        binary = Path(args[args.index("--bin") + 1])
+    elif args[0] != "compare":
+        subprocess.run(["cargo", "build", "--release", "--bin", "isph"], cwd=ROOT, check=True)
+    base = Path(args[1])
+    if args[0] == "make":
+        run_cases(binary, base)
+        return
+    if args[0] == "check":
+        other = Path(tempfile.mkdtemp(prefix="isph-equiv-"))
+        run_cases(binary, other)
+    else:
+        other = Path(args[2])
+    bad = compare(base, other)
+    print("EQUIVALENT" if bad == 0 else f"DIFFERENT: {bad} differences")
+    sys.exit(1 if bad else 0)
+
+
+if __name__ == "__main__":
+    main()
