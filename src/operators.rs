@@ -178,23 +178,37 @@ pub fn laplacian(f: &[f64], vol: &[f64], lists: &NeighbourLists, geo: &Geometry,
     });
 }
 
+/// The fields of the Rhie-Chow divergence: velocity u, pressure p, its corrected
+/// gradient (gpx, gpy), and the time step.
+#[derive(Debug, Clone, Copy)]
+pub struct RhieChow<'a> {
+    pub u: &'a [f64],
+    pub v: &'a [f64],
+    pub p: &'a [f64],
+    pub gpx: &'a [f64],
+    pub gpy: &'a [f64],
+    pub dt: f64,
+}
+
 /// Rhie-Chow divergence (eqs. 24-26): div u_i = sum_j (u~_j - u_i) . G_i grad_i W_ij V_j with
 ///   u~_j = u_j - dt [ 2 (p_j - p_i)/|x_ij| - (dp_i/dn_ij + dp_j/dn_ij) ] n_ij,
 /// n_ij = x_ij/|x_ij|, dp/dn = grad p . n_ij from the corrected gradients (gpx, gpy).
 /// The bracket vanishes for linear p, so the term only filters the checkerboard mode.
-#[allow(clippy::too_many_arguments)]
 pub fn rhie_chow_divergence(
-    u: &[f64],
-    v: &[f64],
-    p: &[f64],
-    gpx: &[f64],
-    gpy: &[f64],
-    dt: f64,
+    rc: &RhieChow<'_>,
     vol: &[f64],
     lists: &NeighbourLists,
     geo: &Geometry,
     out: &mut [f64],
 ) {
+    let RhieChow {
+        u,
+        v,
+        p,
+        gpx,
+        gpy,
+        dt,
+    } = *rc;
     out.par_iter_mut().enumerate().for_each(|(i, o)| {
         let mut d = 0.0;
         for q in lists.of(i) {

@@ -194,9 +194,15 @@ pub fn errors(pa: &Patch, op: Operator, field: Field) -> (f64, f64) {
                 let (mut gx, mut gy) = (vec![0.0; n], vec![0.0; n]);
                 operators::gradient(&pr, &p.vol, &pa.lists, &pa.geo, &mut gx, &mut gy);
                 let dt = pa.dx;
-                operators::rhie_chow_divergence(
-                    &u, &v, &pr, &gx, &gy, dt, &p.vol, &pa.lists, &pa.geo, &mut d,
-                );
+                let rc = operators::RhieChow {
+                    u: &u,
+                    v: &v,
+                    p: &pr,
+                    gpx: &gx,
+                    gpy: &gy,
+                    dt,
+                };
+                operators::rhie_chow_divergence(&rc, &p.vol, &pa.lists, &pa.geo, &mut d);
             }
             for i in 0..n {
                 err[i] = (d[i] - vector(field, p.x[i], p.y[i]).1).abs();

@@ -6,7 +6,7 @@ use isph::neighbours::{self, CellGrid, NeighbourLists};
 use isph::operators::{self, Geometry};
 use isph::particles::{Kind, Particles, Periodicity};
 use isph::scheme::free_surface::{detect, Detection};
-use isph::scheme::shifting::{ghosts, shift_vectors, ShiftParams};
+use isph::scheme::shifting::{ghosts, shift_vectors, Ghosts, ShiftParams};
 use std::collections::HashSet;
 
 const DX: f64 = 0.05;
@@ -180,9 +180,13 @@ fn shifts(s: &Set) -> Vec<[f64; 2]> {
         &s.lists,
         &s.period,
         &s.normal,
-        (&gx, &gy, &gv),
-        &grid,
-        support,
+        &Ghosts {
+            x: &gx,
+            y: &gy,
+            vol: &gv,
+            grid: &grid,
+            support,
+        },
         &sp,
         &mut out,
     );

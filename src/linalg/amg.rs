@@ -76,20 +76,20 @@
 //!
 //! # Scratch storage
 //!
-//! `apply` takes `&self` and the trait requires `Sync`, yet a cycle needs
-//! per-level vectors. They are allocated once in [`Amg::new`] and kept in a
-//! [`Mutex`] that `apply` locks once per cycle (uncontended: nanoseconds,
-//! against milliseconds for the cycle). Concurrent applications from several
-//! threads are therefore correct but serialised. Thread-local scratch would
-//! avoid that, but needs lazy per-thread allocation keyed to the hierarchy's
-//! sizes, and our solvers apply a preconditioner from one thread at a time.
+//! `apply` takes `&self`, yet a cycle needs per-level vectors. The caller
+//! owns them in a [`PreconditionerWorkspace`] (the solver's workspace holds
+//! one) and passes it to every `apply`: the first cycle sizes them to the
+//! hierarchy, later ones reuse them (a rebuilt hierarchy of no larger levels
+//! allocates nothing). No lock, and one hierarchy can be applied from several
+//! threads at once, each with its own workspace.
 
 use std::borrow::Cow;
-use std::sync::{Mutex, MutexGuard};
 
 use rayon::prelude::*;
 
-use super::{CsrMatrix, LinalgError, Preconditioner, PAR_CHUNK, PAR_THRESHOLD};
+use super::{
+    CsrMatrix, LinalgError, Preconditioner, PreconditionerWorkspace, PAR_CHUNK, PAR_THRESHOLD,
+};
 
 /// Marker for "no aggregate" / "column not seen".
 const NONE: u32 = u32::MAX;
@@ -814,17 +814,8 @@ impl Smoothable {
         self.a.nrows
     }
 
-    fn sweep(&self, b: &[f64], x: &mut [f64], old: &mut [f64], forward: bool, zero_guess: bool) {
-        gauss_seidel(
-            &self.a,
-            &self.diag_pos,
-            &self.inv_diag,
-            b,
-            x,
-            old,
-            forward,
-            zero_guess,
-        );
+    fn sweep(&self, b: &[f64], x: &mut [f64], old: &mut [f64], sweep: Sweep) {
+        gauss_seidel(self, b, x, old, sweep);
     }
 }
 
@@ -861,8 +852,9 @@ struct LevelWork {
     ec: Vec<f64>,
 }
 
-#[derive(Debug, Default)]
-struct Work {
+/// Scratch of an AMG cycle, kept in a [`PreconditionerWorkspace`].
+#[derive(Debug, Clone, Default)]
+pub(crate) struct AmgWork {
     levels: Vec<LevelWork>,
     /// Scratch of a [`Coarsest::Smooth`] level.
     coarse_tmp: Vec<f64>,
@@ -875,7 +867,6 @@ pub struct Amg {
     coarsest: Coarsest,
     coarse_n: usize,
     opts: AmgOptions,
-    work: Mutex<Work>,
 }
 
 /// Sizes of an [`Amg`] hierarchy, for diagnostics and logs.
@@ -948,31 +939,11 @@ impl Amg {
             cur = Cow::Owned(into_square(coarse));
         };
         let coarse_n = cur.n;
-        let w_cycle = opts.cycle_index > 1;
-        let work = Work {
-            levels: (0..levels.len())
-                .map(|l| {
-                    let nc = levels.get(l + 1).map_or(coarse_n, |c| c.m.n());
-                    LevelWork {
-                        tmp: vec![0.0; levels[l].m.n()],
-                        bc: vec![0.0; nc],
-                        xc: vec![0.0; nc],
-                        rc: vec![0.0; if w_cycle { nc } else { 0 }],
-                        ec: vec![0.0; if w_cycle { nc } else { 0 }],
-                    }
-                })
-                .collect(),
-            coarse_tmp: match coarsest {
-                Coarsest::Smooth(_) => vec![0.0; coarse_n],
-                Coarsest::Dense(_) => Vec::new(),
-            },
-        };
         Ok(Amg {
             levels,
             coarsest,
             coarse_n,
             opts: opts.clone(),
-            work: Mutex::new(work),
         })
     }
 
@@ -1005,10 +976,26 @@ impl Amg {
         }
     }
 
-    fn lock_work(&self) -> MutexGuard<'_, Work> {
-        // A panic inside another `apply` leaves the scratch in an arbitrary
-        // but valid state; every cycle overwrites it before reading it.
-        self.work.lock().unwrap_or_else(|e| e.into_inner())
+    /// Sizes the cycle's scratch to this hierarchy, reusing its storage
+    /// (allocates only where a level is larger than any seen before).
+    fn size_work(&self, work: &mut AmgWork) {
+        let w_cycle = self.opts.cycle_index > 1;
+        let coarse_n = self.coarse_n;
+        work.levels
+            .resize_with(self.levels.len(), LevelWork::default);
+        for (l, w) in work.levels.iter_mut().enumerate() {
+            let nc = self.levels.get(l + 1).map_or(coarse_n, |c| c.m.n());
+            w.tmp.resize(self.levels[l].m.n(), 0.0);
+            w.bc.resize(nc, 0.0);
+            w.xc.resize(nc, 0.0);
+            w.rc.resize(if w_cycle { nc } else { 0 }, 0.0);
+            w.ec.resize(if w_cycle { nc } else { 0 }, 0.0);
+        }
+        let coarse_tmp = match self.coarsest {
+            Coarsest::Smooth(_) => coarse_n,
+            Coarsest::Dense(_) => 0,
+        };
+        work.coarse_tmp.resize(coarse_tmp, 0.0);
     }
 
     /// Solves (approximately) on the coarsest level: `x ≈ A^{-1} b`.
@@ -1019,11 +1006,11 @@ impl Amg {
                 lu.solve(x);
             }
             Coarsest::Smooth(m) => {
-                m.sweep(b, x, tmp, true, true);
-                m.sweep(b, x, tmp, false, false);
+                m.sweep(b, x, tmp, Sweep::FORWARD_FROM_ZERO);
+                m.sweep(b, x, tmp, Sweep::BACKWARD);
                 for _ in 1..COARSE_SWEEPS {
-                    m.sweep(b, x, tmp, true, false);
-                    m.sweep(b, x, tmp, false, false);
+                    m.sweep(b, x, tmp, Sweep::FORWARD);
+                    m.sweep(b, x, tmp, Sweep::BACKWARD);
                 }
             }
         }
@@ -1051,9 +1038,9 @@ impl Amg {
         if pre == 0 {
             lev.r.mul(b, bc);
         } else {
-            lev.m.sweep(b, x, tmp, true, true);
+            lev.m.sweep(b, x, tmp, Sweep::FORWARD_FROM_ZERO);
             for k in 1..pre {
-                lev.m.sweep(b, x, tmp, k % 2 == 0, false);
+                lev.m.sweep(b, x, tmp, Sweep::alternating(k % 2 == 0));
             }
             lev.m.a.residual(b, x, tmp);
             lev.r.mul(tmp, bc);
@@ -1077,18 +1064,18 @@ impl Amg {
         }
         // Post-smoothing (backward, forward, ... sweeps).
         for k in 0..self.opts.post_sweeps {
-            lev.m.sweep(b, x, tmp, k % 2 == 1, false);
+            lev.m.sweep(b, x, tmp, Sweep::alternating(k % 2 == 1));
         }
     }
 }
 
 impl Preconditioner for Amg {
-    /// One cycle for `A z = r` from `z = 0`. Does not allocate.
-    fn apply(&self, r: &[f64], z: &mut [f64]) {
+    /// One cycle for `A z = r` from `z = 0`. Allocates only to grow `work`.
+    fn apply(&self, r: &[f64], z: &mut [f64], work: &mut PreconditionerWorkspace) {
         assert_eq!(r.len(), self.n(), "Amg::apply: r has the wrong length");
         assert_eq!(z.len(), self.n(), "Amg::apply: z has the wrong length");
-        let mut guard = self.lock_work();
-        let Work { levels, coarse_tmp } = &mut *guard;
+        self.size_work(&mut work.amg);
+        let AmgWork { levels, coarse_tmp } = &mut work.amg;
         self.cycle(0, r, z, levels, coarse_tmp);
     }
 }
@@ -1096,26 +1083,65 @@ impl Preconditioner for Amg {
 // ---------------------------------------------------------------------------
 // Gauss–Seidel.
 
-/// One Gauss–Seidel sweep for `A x = b`, forward (`forward`) or backward, in
-/// residual form `x_i += (b_i - sum_j a_ij x_j) / a_ii`. With `zero_guess`,
-/// `x` is taken as zero on entry (it is overwritten, and a forward sweep then
-/// skips the entries right of the diagonal, which multiply zeros).
+/// Order of the rows in a Gauss–Seidel sweep.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Direction {
+    Forward,
+    Backward,
+}
+
+/// What `x` holds when a sweep starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Guess {
+    /// The current iterate.
+    Current,
+    /// Zero, whatever `x` holds (it is overwritten; a forward sweep then skips
+    /// the entries right of the diagonal, which multiply zeros).
+    Zero,
+}
+
+/// One Gauss–Seidel sweep: its direction and its starting guess.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Sweep {
+    direction: Direction,
+    guess: Guess,
+}
+
+impl Sweep {
+    const FORWARD_FROM_ZERO: Sweep = Sweep {
+        direction: Direction::Forward,
+        guess: Guess::Zero,
+    };
+    const FORWARD: Sweep = Sweep {
+        direction: Direction::Forward,
+        guess: Guess::Current,
+    };
+    const BACKWARD: Sweep = Sweep {
+        direction: Direction::Backward,
+        guess: Guess::Current,
+    };
+
+    /// A sweep from the current iterate, forward when `forward`.
+    fn alternating(forward: bool) -> Sweep {
+        if forward {
+            Sweep::FORWARD
+        } else {
+            Sweep::BACKWARD
+        }
+    }
+}
+
+/// One Gauss–Seidel sweep for `A x = b` (`m.a`), in the direction of `sweep`, in
+/// residual form `x_i += (b_i - sum_j a_ij x_j) / a_ii`, from the guess of `sweep`.
 ///
 /// Levels with more than `PAR_THRESHOLD` rows are cut into `GS_BLOCKS`
 /// contiguous blocks swept in parallel: Gauss–Seidel inside a block and, for
 /// columns in other blocks, the values from before the sweep (copied to
 /// `old`), so the result does not depend on the scheduling.
-#[allow(clippy::too_many_arguments)]
-fn gauss_seidel(
-    a: &Csr32,
-    diag_pos: &[usize],
-    inv_diag: &[f64],
-    b: &[f64],
-    x: &mut [f64],
-    old: &mut [f64],
-    forward: bool,
-    zero_guess: bool,
-) {
+fn gauss_seidel(m: &Smoothable, b: &[f64], x: &mut [f64], old: &mut [f64], sweep: Sweep) {
+    let (a, diag_pos, inv_diag) = (&m.a, &m.diag_pos, &m.inv_diag);
+    let forward = sweep.direction == Direction::Forward;
+    let zero_guess = sweep.guess == Guess::Zero;
     let n = a.nrows;
     let (rp, ci, va) = (&a.row_ptr, &a.col_idx, &a.values);
     let skip_upper = zero_guess && forward;
@@ -1332,16 +1358,17 @@ mod tests {
                 .unwrap();
             pool.install(|| {
                 let amg = Amg::new(&a, &AmgOptions::default()).unwrap();
+                let mut work = PreconditionerWorkspace::default();
                 let mut z1 = vec![0.0; n];
-                amg.apply(&r1, &mut z1);
+                amg.apply(&r1, &mut z1, &mut work);
                 let mut again = vec![7.0; n];
-                amg.apply(&r1, &mut again);
+                amg.apply(&r1, &mut again, &mut work);
                 assert_eq!(z1, again);
                 let mut z2 = vec![0.0; n];
-                amg.apply(&r2, &mut z2);
+                amg.apply(&r2, &mut z2, &mut work);
                 let r12: Vec<f64> = r1.iter().zip(&r2).map(|(a, b)| a + 2.0 * b).collect();
                 let mut z12 = vec![0.0; n];
-                amg.apply(&r12, &mut z12);
+                amg.apply(&r12, &mut z12, &mut work);
                 (z1, z2, z12)
             })
         };
@@ -1364,11 +1391,12 @@ mod tests {
     fn small_matrix_is_solved_exactly() {
         let a = poisson_2d(8, 8);
         let amg = Amg::new(&a, &AmgOptions::default()).unwrap();
+        let mut work = PreconditionerWorkspace::default();
         assert_eq!(amg.num_levels(), 1);
         assert!(amg.info().dense_coarsest);
         let r = random_vec(a.n, 3);
         let mut z = vec![0.0; a.n];
-        amg.apply(&r, &mut z);
+        amg.apply(&r, &mut z, &mut work);
         let mut az = vec![0.0; a.n];
         a.spmv(&z, &mut az);
         for i in 0..a.n {
@@ -1400,9 +1428,10 @@ mod tests {
         assert!(agg[nb..].iter().all(|&g| g == NONE));
         assert!(agg[..nb].iter().all(|&g| (g as usize) < nc));
         let amg = Amg::new(&a, &AmgOptions::default()).unwrap();
+        let mut work = PreconditionerWorkspace::default();
         let r = random_vec(a.n, 4);
         let mut z = vec![0.0; a.n];
-        amg.apply(&r, &mut z);
+        amg.apply(&r, &mut z, &mut work);
         for i in nb..a.n {
             assert!((z[i] - r[i] / 3.0).abs() <= 1e-15 * r[i].abs(), "row {i}");
         }
@@ -1418,11 +1447,12 @@ mod tests {
         let t: Vec<(usize, usize, f64)> = (0..n).map(|i| (i, i, 1.0 + i as f64)).collect();
         let a = CsrMatrix::from_triplets(n, &t);
         let amg = Amg::new(&a, &AmgOptions::default()).unwrap();
+        let mut work = PreconditionerWorkspace::default();
         assert_eq!(amg.num_levels(), 1);
         assert!(!amg.info().dense_coarsest);
         let r = random_vec(n, 5);
         let mut z = vec![0.0; n];
-        amg.apply(&r, &mut z);
+        amg.apply(&r, &mut z, &mut work);
         for i in 0..n {
             let expect = r[i] / (1.0 + i as f64);
             assert!((z[i] - expect).abs() <= 1e-15 * expect.abs(), "row {i}");
@@ -1538,7 +1568,15 @@ mod tests {
             }
             let mut x = if zero { vec![5.0; n] } else { x0.clone() };
             let mut old = vec![0.0; n];
-            m.sweep(&b, &mut x, &mut old, forward, zero);
+            let sweep = Sweep {
+                direction: if forward {
+                    Direction::Forward
+                } else {
+                    Direction::Backward
+                },
+                guess: if zero { Guess::Zero } else { Guess::Current },
+            };
+            m.sweep(&b, &mut x, &mut old, sweep);
             for i in 0..n {
                 assert!(
                     (x[i] - expect[i]).abs() <= 1e-12 * expect[i].abs().max(1.0),

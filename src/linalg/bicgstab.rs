@@ -10,7 +10,7 @@
 
 use rayon::prelude::*;
 
-use super::{CsrMatrix, Preconditioner, PAR_CHUNK, PAR_THRESHOLD};
+use super::{CsrMatrix, Preconditioner, PreconditionerWorkspace, PAR_CHUNK, PAR_THRESHOLD};
 
 /// Stopping parameters for the iterative solvers.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -56,6 +56,8 @@ pub struct BicgstabWorkspace {
     z: Vec<f64>,
     /// Per-chunk partial sums of the parallel dot products.
     partials: Vec<[f64; 2]>,
+    /// Scratch of the preconditioner's applications.
+    precond: PreconditionerWorkspace,
 }
 
 impl BicgstabWorkspace {
@@ -227,6 +229,7 @@ pub fn bicgstab(
         t,
         z,
         partials,
+        precond: pw,
     } = ws;
     let tol = opts.tolerance;
 
@@ -273,7 +276,7 @@ pub fn bicgstab(
             let beta = (rho / rho_old) * (alpha / omega);
             rho_old = rho;
             update_direction(p, r, v, beta, omega);
-            precond.apply(p, z);
+            precond.apply(p, z, pw);
             a.spmv(z, v);
             let (vr, vv) = dot_pair(v, r_hat, v, partials);
             if negligible(vr, r_hat_norm * vv.sqrt()) {
@@ -288,7 +291,7 @@ pub fn bicgstab(
             if r_norm / b_norm <= tol {
                 break 'step Some(true);
             }
-            precond.apply(r, z);
+            precond.apply(r, z, pw);
             a.spmv(z, t);
             let (ts, tt) = dot_pair(t, r, t, partials);
             if tt == 0.0 || negligible(ts, tt.sqrt() * r_norm) {

@@ -19,6 +19,18 @@ pub struct CsrMatrix {
     pub values: Vec<f64>,
 }
 
+impl Default for CsrMatrix {
+    /// The 0 x 0 matrix: storage to assemble into.
+    fn default() -> Self {
+        CsrMatrix {
+            n: 0,
+            row_ptr: vec![0],
+            col_idx: Vec::new(),
+            values: Vec::new(),
+        }
+    }
+}
+
 impl CsrMatrix {
     /// Wraps CSR arrays. Array lengths are always checked; sorted, in-range
     /// column indices and the presence of each diagonal entry are checked in

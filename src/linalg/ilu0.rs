@@ -1,6 +1,6 @@
 //! Incomplete LU factorisation with zero fill-in, ILU(0).
 
-use super::{CsrMatrix, LinalgError, Preconditioner};
+use super::{CsrMatrix, LinalgError, Preconditioner, PreconditionerWorkspace};
 
 /// Marker for "column not present in the current row" in the work array.
 const NONE: usize = usize::MAX;
@@ -119,7 +119,7 @@ impl Ilu0 {
 impl Preconditioner for Ilu0 {
     /// `z = U^{-1} L^{-1} r`, forward then backward substitution in place in
     /// `z`.
-    fn apply(&self, r: &[f64], z: &mut [f64]) {
+    fn apply(&self, r: &[f64], z: &mut [f64], _: &mut PreconditionerWorkspace) {
         assert!(self.factored, "Ilu0::apply after a failed factorisation");
         assert_eq!(r.len(), self.n);
         assert_eq!(z.len(), self.n);
@@ -182,7 +182,7 @@ mod tests {
         a.spmv(&x, &mut b);
         let ilu = Ilu0::new(&a).unwrap();
         let mut z = vec![0.0; n];
-        ilu.apply(&b, &mut z);
+        ilu.apply(&b, &mut z, &mut PreconditionerWorkspace::default());
         for i in 0..n {
             assert!(
                 (z[i] - x[i]).abs() <= 1e-12,

@@ -56,11 +56,21 @@ impl std::error::Error for LinalgError {}
 
 /// Approximate inverse `M^{-1}` of a matrix, applied as `z = M^{-1} r`.
 ///
-/// `Sync` so that a solver may be shared across threads; implementations must
-/// not allocate in [`Preconditioner::apply`].
+/// `Sync` so that a solver may be shared across threads. The scratch an
+/// application needs (the AMG cycle's level vectors) is the caller's
+/// [`PreconditionerWorkspace`]; implementations allocate in
+/// [`Preconditioner::apply`] only to grow it.
 pub trait Preconditioner: Sync {
     /// Computes `z = M^{-1} r`. `r` and `z` have the matrix dimension.
-    fn apply(&self, r: &[f64], z: &mut [f64]);
+    fn apply(&self, r: &[f64], z: &mut [f64], work: &mut PreconditionerWorkspace);
+}
+
+/// Scratch of [`Preconditioner::apply`], owned by the caller and reused across
+/// applications and across rebuilt preconditioners (a [`BicgstabWorkspace`]
+/// holds one).
+#[derive(Debug, Clone, Default)]
+pub struct PreconditionerWorkspace {
+    amg: amg::AmgWork,
 }
 
 /// No preconditioning: `z = r`.
@@ -68,7 +78,7 @@ pub trait Preconditioner: Sync {
 pub struct Identity;
 
 impl Preconditioner for Identity {
-    fn apply(&self, r: &[f64], z: &mut [f64]) {
+    fn apply(&self, r: &[f64], z: &mut [f64], _: &mut PreconditionerWorkspace) {
         z.copy_from_slice(r);
     }
 }
@@ -107,7 +117,7 @@ impl Jacobi {
 }
 
 impl Preconditioner for Jacobi {
-    fn apply(&self, r: &[f64], z: &mut [f64]) {
+    fn apply(&self, r: &[f64], z: &mut [f64], _: &mut PreconditionerWorkspace) {
         assert_eq!(r.len(), self.inv_diag.len());
         assert_eq!(z.len(), self.inv_diag.len());
         if r.len() > PAR_THRESHOLD {
@@ -233,7 +243,7 @@ mod tests {
         let a = random_diag_dominant(300, 4, 7);
         let r = random_vec(300, 8);
         let mut z = vec![0.0; 300];
-        Jacobi::new(&a).apply(&r, &mut z);
+        Jacobi::new(&a).apply(&r, &mut z, &mut PreconditionerWorkspace::default());
         let d = a.diagonal_positions();
         for i in 0..300 {
             let expect = r[i] / a.values[d[i]];
@@ -246,7 +256,7 @@ mod tests {
     fn jacobi_zero_diagonal_is_unscaled() {
         let a = CsrMatrix::from_triplets(2, &[(0, 1, 1.0), (1, 1, 2.0)]);
         let mut z = [0.0; 2];
-        Jacobi::new(&a).apply(&[3.0, 4.0], &mut z);
+        Jacobi::new(&a).apply(&[3.0, 4.0], &mut z, &mut PreconditionerWorkspace::default());
         assert_eq!(z, [3.0, 2.0]);
     }
 
@@ -259,7 +269,7 @@ mod tests {
         let r = random_vec(n, 12);
         let jac = Jacobi::new(&a);
         let mut z = vec![0.0; n];
-        jac.apply(&r, &mut z);
+        jac.apply(&r, &mut z, &mut PreconditionerWorkspace::default());
         for i in 0..n {
             assert_eq!(z[i], r[i] * jac.inv_diag()[i]);
         }

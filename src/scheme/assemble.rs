@@ -8,51 +8,81 @@ use rayon::prelude::*;
 
 const BLOCK: usize = 2048;
 
+/// The per-block entry lists of [`assemble_into`], kept between assemblies so that a
+/// matrix of no more entries than before is assembled without allocating.
+#[derive(Debug, Default)]
+pub struct Assembly {
+    blocks: Vec<Block>,
+}
+
+#[derive(Debug, Default)]
+struct Block {
+    counts: Vec<usize>,
+    cols: Vec<u32>,
+    vals: Vec<f64>,
+    /// Entries of the row being built.
+    scratch: Vec<(u32, f64)>,
+}
+
 /// Build an n x n CSR matrix. `row(i, entries)` pushes (column, value) pairs of row i
 /// (any order, duplicates allowed); the diagonal must be among them.
 pub fn assemble<F>(n: usize, row: F) -> CsrMatrix
 where
     F: Fn(usize, &mut Vec<(u32, f64)>) + Sync,
 {
-    let blocks: Vec<(Vec<usize>, Vec<u32>, Vec<f64>)> = (0..n.div_ceil(BLOCK))
-        .into_par_iter()
-        .map(|b| {
-            let (s, e) = (b * BLOCK, ((b + 1) * BLOCK).min(n));
-            let mut counts = Vec::with_capacity(e - s);
-            let mut cols = Vec::with_capacity((e - s) * 24);
-            let mut vals = Vec::with_capacity((e - s) * 24);
-            let mut scratch: Vec<(u32, f64)> = Vec::with_capacity(64);
-            for i in s..e {
-                scratch.clear();
-                row(i, &mut scratch);
-                scratch.sort_unstable_by_key(|a| a.0);
-                let before = cols.len();
-                for &(c, v) in scratch.iter() {
-                    if cols.len() > before && *cols.last().unwrap() == c {
-                        *vals.last_mut().unwrap() += v;
-                    } else {
-                        cols.push(c);
-                        vals.push(v);
-                    }
+    let mut a = CsrMatrix::default();
+    assemble_into(n, row, &mut a, &mut Assembly::default());
+    a
+}
+
+/// As [`assemble`], into the storage of `a`, with the block lists of `work`.
+pub fn assemble_into<F>(n: usize, row: F, a: &mut CsrMatrix, work: &mut Assembly)
+where
+    F: Fn(usize, &mut Vec<(u32, f64)>) + Sync,
+{
+    work.blocks.resize_with(n.div_ceil(BLOCK), Block::default);
+    work.blocks.par_iter_mut().enumerate().for_each(|(b, blk)| {
+        let (s, e) = (b * BLOCK, ((b + 1) * BLOCK).min(n));
+        let Block {
+            counts,
+            cols,
+            vals,
+            scratch,
+        } = blk;
+        counts.clear();
+        cols.clear();
+        vals.clear();
+        for i in s..e {
+            scratch.clear();
+            row(i, scratch);
+            scratch.sort_unstable_by_key(|a| a.0);
+            let before = cols.len();
+            for &(c, v) in scratch.iter() {
+                if cols.len() > before && *cols.last().unwrap() == c {
+                    *vals.last_mut().unwrap() += v;
+                } else {
+                    cols.push(c);
+                    vals.push(v);
                 }
-                counts.push(cols.len() - before);
             }
-            (counts, cols, vals)
-        })
-        .collect();
-    let nnz: usize = blocks.iter().map(|b| b.1.len()).sum();
-    let mut row_ptr = Vec::with_capacity(n + 1);
-    let mut col_idx = Vec::with_capacity(nnz);
-    let mut values = Vec::with_capacity(nnz);
+            counts.push(cols.len() - before);
+        }
+    });
+    let mut row_ptr = std::mem::take(&mut a.row_ptr);
+    let mut col_idx = std::mem::take(&mut a.col_idx);
+    let mut values = std::mem::take(&mut a.values);
+    row_ptr.clear();
+    col_idx.clear();
+    values.clear();
     row_ptr.push(0);
-    for (counts, cols, vals) in blocks {
-        for c in counts {
+    for blk in &work.blocks {
+        for &c in &blk.counts {
             row_ptr.push(row_ptr.last().unwrap() + c);
         }
-        col_idx.extend_from_slice(&cols);
-        values.extend_from_slice(&vals);
+        col_idx.extend_from_slice(&blk.cols);
+        values.extend_from_slice(&blk.vals);
     }
-    CsrMatrix::new(n, row_ptr, col_idx, values)
+    *a = CsrMatrix::new(n, row_ptr, col_idx, values);
 }
 
 #[cfg(test)]

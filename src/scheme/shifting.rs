@@ -26,7 +26,29 @@ pub fn ghosts(
     normal: &[[f64; 2]],
     sp: &ShiftParams,
 ) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
-    let (mut gx, mut gy, mut gv) = (Vec::new(), Vec::new(), Vec::new());
+    let mut g = GhostSet::default();
+    ghosts_into(p, normal, sp, &mut g);
+    (g.x, g.y, g.vol)
+}
+
+/// Ghost positions and volumes, kept between steps so that their storage is reused.
+#[derive(Debug, Clone, Default)]
+pub struct GhostSet {
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    pub vol: Vec<f64>,
+}
+
+/// As [`ghosts`], into reused storage.
+pub fn ghosts_into(p: &Particles, normal: &[[f64; 2]], sp: &ShiftParams, g: &mut GhostSet) {
+    let GhostSet {
+        x: gx,
+        y: gy,
+        vol: gv,
+    } = g;
+    gx.clear();
+    gy.clear();
+    gv.clear();
     for i in 0..p.len() {
         if p.kind[i] == Kind::Fluid && p.is_free_surface(i) {
             let [nx, ny] = normal[i];
@@ -41,7 +63,16 @@ pub fn ghosts(
             }
         }
     }
-    (gx, gy, gv)
+}
+
+/// The ghosts of a shift: positions, volumes, their cell grid and the pair support.
+#[derive(Clone, Copy)]
+pub struct Ghosts<'a> {
+    pub x: &'a [f64],
+    pub y: &'a [f64],
+    pub vol: &'a [f64],
+    pub grid: &'a CellGrid,
+    pub support: f64,
 }
 
 /// Shift vectors delta r_i of every fluid particle (eqs. 32-34). Pair separations are
@@ -51,19 +82,17 @@ pub fn ghosts(
 /// side, so the shift that pushes a particle away from crowded neighbours is -R_i
 /// (Xu et al. 2009 write the same sum with x_i - x_j).
 /// Free-surface particles: only the component tangential to the surface, with C_fs.
-#[allow(clippy::too_many_arguments)]
 pub fn shift_vectors(
     p: &Particles,
     lists: &NeighbourLists,
     period: &Periodicity,
     normal: &[[f64; 2]],
-    ghost: (&[f64], &[f64], &[f64]),
-    ghost_grid: &CellGrid,
-    support: f64,
+    ghost: &Ghosts<'_>,
     sp: &ShiftParams,
     out: &mut [[f64; 2]],
 ) {
-    let (gxs, gys, gvs) = ghost;
+    let (gxs, gys, gvs) = (ghost.x, ghost.y, ghost.vol);
+    let (ghost_grid, support) = (ghost.grid, ghost.support);
     out.par_iter_mut().enumerate().for_each(|(i, o)| {
         *o = [0.0, 0.0];
         if p.kind[i] != Kind::Fluid {

@@ -1,0 +1,167 @@
+//! The backend seam: one method per stage of the time step (paper section 2.5).
+//!
+//! [`Simulation::advance`](super::Simulation::advance) is the order of the stages and
+//! nothing else; it calls them on a [`Backend`] and knows nothing of how or where they
+//! run. [`CpuBackend`](super::cpu::CpuBackend) is the rayon implementation (the code of
+//! the stages themselves lives in the `scheme` submodules); a device backend (issue 12,
+//! wgpu) implements the same methods on arrays it keeps on the device.
+//!
+//! # What crosses the seam each step
+//!
+//! Into the backend, every step, by value: the [`StepContext`] (the case, its derived
+//! parameters, periodicity and open-boundary lines, all constant over a run, and this
+//! step's `dt`). Out of it, every step, by value: the solver statistics of the predictor
+//! and the pressure solve, `max |div u|`, the [`Transfers`] of the open boundaries, the
+//! [`StepTotals`] reduction, and a [`StepError`] when a stage fails. Nothing else.
+//!
+//! The particle store and what each step derives from it (neighbour lists, cell grid,
+//! correction matrices, free-surface normals) are the [`State`]: host structures the
+//! CPU backend works on in place. A device backend keeps its own copies on the device
+//! and leaves these host structures alone between [`Backend::upload`] (at the start,
+//! after a checkpoint is restored, or after the host changed the store) and
+//! [`Backend::download`] (before frames, checkpoints, forces and the failure diagnosis,
+//! which read the host store). The particle count never changes (open boundaries only
+//! change kinds), so the topology changes a device must be told of are the reorder
+//! (every [`REORDER_INTERVAL`](super::REORDER_INTERVAL) steps, [`Backend::reorder`])
+//! and the kind changes of [`Backend::open_boundary_transfer`], both inside the seam.
+//! The time step `dt` is computed above the seam from the host store
+//! ([`Simulation::time_step`](super::Simulation::time_step)): a device backend
+//! downloads the velocities it needs or reports `max |u|` through [`StepTotals`].
+
+use super::open_boundary::{OpenBoundaries, Transfers};
+use super::StepError;
+use crate::config::{Case, OutletPressure};
+use crate::linalg::{SolveStats, SolverOptions};
+use crate::neighbours::{CellGrid, NeighbourLists};
+use crate::operators::Geometry;
+use crate::particles::{Particles, Periodicity};
+use crate::setup::Params;
+
+/// What a step's stages read and do not change: the case and its derived data, and dt.
+#[derive(Debug, Clone, Copy)]
+pub struct StepContext<'a> {
+    pub case: &'a Case,
+    pub params: &'a Params,
+    pub period: &'a Periodicity,
+    pub open: &'a OpenBoundaries,
+    /// Inlet lane heights (by lane index).
+    pub lanes: &'a [f64],
+    pub dt: f64,
+}
+
+impl StepContext<'_> {
+    /// Stopping rule of the linear solves.
+    pub fn solver_options(&self) -> SolverOptions {
+        SolverOptions {
+            tolerance: self.case.solver.tolerance,
+            max_iterations: self.case.solver.max_iterations,
+        }
+    }
+
+    /// Outlet particles at or beyond this x hold p = 0 (outer half of the buffer), when
+    /// the case asks for a zero outlet pressure.
+    pub fn outlet_zero_from(&self) -> Option<f64> {
+        match (self.open.outlet, self.case.outlet.pressure) {
+            (Some((x_out, len)), OutletPressure::Zero) => Some(x_out + 0.5 * len),
+            _ => None,
+        }
+    }
+}
+
+/// The particle store and what each step derives from it, as the host holds them.
+pub struct State<'a> {
+    pub particles: &'a mut Particles,
+    /// Neighbour lists at the intermediate positions x* of the step.
+    pub lists: &'a mut NeighbourLists,
+    /// The cell grid of those lists.
+    pub grid: &'a mut CellGrid,
+    /// Correction matrices at x*.
+    pub geo: &'a mut Geometry,
+    /// Free-surface normals of the last detection ((0, 0) off the surface).
+    pub normal: &'a mut Vec<[f64; 2]>,
+}
+
+/// Step statistics over the fluid particles, a reduction: `of` one particle, `combine`
+/// two partial results (associative; the CPU folds in index order, so the sums are
+/// those of a serial loop).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StepTotals {
+    /// Fluid particles on the free surface.
+    pub free_surface: usize,
+    /// Sum of fluid particle volumes.
+    pub fluid_volume: f64,
+    /// max |u| over fluid particles.
+    pub max_speed: f64,
+}
+
+impl StepTotals {
+    /// The contribution of one fluid particle.
+    pub fn of(vol: f64, u: f64, v: f64, on_surface: bool) -> StepTotals {
+        StepTotals {
+            free_surface: on_surface as usize,
+            fluid_volume: vol,
+            max_speed: (u * u + v * v).sqrt(),
+        }
+    }
+
+    pub fn combine(self, o: StepTotals) -> StepTotals {
+        StepTotals {
+            free_surface: self.free_surface + o.free_surface,
+            fluid_volume: self.fluid_volume + o.fluid_volume,
+            max_speed: self.max_speed.max(o.max_speed),
+        }
+    }
+}
+
+/// One method per stage of the time step, in the order `advance` calls them. Stages
+/// that can fail return a [`StepError`]; finiteness checks belong to the stage whose
+/// output they check.
+pub trait Backend {
+    /// Take the host state as the state to step (start, restored checkpoint, or after
+    /// the host changed the particle store). The CPU backend works on the host state.
+    fn upload(&mut self, s: &mut State<'_>);
+    /// Bring the stepped state to the host (before outputs, checkpoints, diagnosis).
+    fn download(&mut self, s: &mut State<'_>);
+    /// Particle reordering in cell order (section 2.10); free-surface normals follow.
+    fn reorder(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>);
+    /// Step 1, eq. (9): keep x^n, u^n, then x* = x^n + dt u^n.
+    fn intermediate_positions(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>);
+    /// Neighbour lists and correction matrices (eqs. 3-5) at x*.
+    fn neighbours(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>);
+    /// Free-surface detection (section 2.4, eqs. 6-8); p = 0 there.
+    fn free_surface(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>);
+    /// Inlet velocity, outlet interpolation and outlet p = 0 zone (section 2.3).
+    fn open_boundary_values(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>);
+    /// Dummy pressure and wall velocity (section 2.3).
+    fn dummies(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>);
+    /// Step 2, eq. (10): implicit viscous predictor; the u and v solves.
+    fn predictor(
+        &mut self,
+        s: &mut State<'_>,
+        ctx: &StepContext<'_>,
+    ) -> Result<[SolveStats; 2], StepError>;
+    /// Step 3, eqs. (11), (24): pressure Poisson equation for the increment.
+    fn pressure_increment(
+        &mut self,
+        s: &mut State<'_>,
+        ctx: &StepContext<'_>,
+    ) -> Result<SolveStats, StepError>;
+    /// Step 4, eqs. (12), (13): velocity and pressure correction, then the dummies.
+    fn correction(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>);
+    /// Diagnostic: max |div u^{n+1}| at x* over fluid particles off the free surface.
+    fn max_divergence(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) -> f64;
+    /// Step 5, eq. (14): x^{n+1} from x^n and the mean of u^n and u^{n+1}.
+    fn final_positions(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>);
+    /// Particle shifting (section 2.9, eqs. 32-36).
+    fn shifting(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>);
+    /// Kind changes at the open boundaries (section 2.3, Fig. 1).
+    fn open_boundary_transfer(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) -> Transfers;
+    /// Positions finite and fluid inside the domain.
+    fn check_positions(
+        &mut self,
+        s: &mut State<'_>,
+        ctx: &StepContext<'_>,
+    ) -> Result<(), StepError>;
+    /// The [`StepTotals`] reduction over the fluid particles.
+    fn statistics(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) -> StepTotals;
+}

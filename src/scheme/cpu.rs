@@ -1,0 +1,346 @@
+//! The CPU backend: every stage on the host particle store, in parallel with rayon
+//! where a stage is a map over particles.
+
+use super::backend::{Backend, State, StepContext, StepTotals};
+use super::open_boundary::{self, Transfers};
+use super::positions::{self, StartOfStep};
+use super::predictor::{self, PredictorVectors, ViscousWork};
+use super::pressure::{self, Near, PressureVectors, PressureWork};
+use super::shifting::{self, GhostSet, Ghosts};
+use super::{boundary, free_surface, StepError};
+use crate::config::OutletPressure;
+use crate::linalg::{BicgstabWorkspace, SolveStats};
+use crate::neighbours::{self, CellGrid};
+use crate::operators;
+use crate::particles::{Kind, Particles};
+
+/// Arrays reused every step, sized by the first steps.
+#[derive(Debug, Default)]
+pub struct Workspace {
+    start: StartOfStep,
+    /// A gradient: grad p^n through steps 2 and 3, grad dp in step 4, then shifting's.
+    gx: Vec<f64>,
+    gy: Vec<f64>,
+    rhs: Vec<f64>,
+    sol: Vec<f64>,
+    dp: Vec<f64>,
+    div: Vec<f64>,
+    shift: Vec<[f64; 2]>,
+    ghosts: GhostSet,
+    ghost_grid: CellGrid,
+    ws: BicgstabWorkspace,
+    viscous: ViscousWork,
+    pressure: PressureWork,
+}
+
+impl Workspace {
+    fn resize(&mut self, n: usize) {
+        for v in [
+            &mut self.gx,
+            &mut self.gy,
+            &mut self.rhs,
+            &mut self.sol,
+            &mut self.dp,
+            &mut self.div,
+        ] {
+            v.resize(n, 0.0);
+        }
+        self.ws.resize(n);
+    }
+}
+
+/// The rayon backend: today's stages, working on the host state in place.
+#[derive(Debug, Default)]
+pub struct CpuBackend {
+    work: Workspace,
+}
+
+impl Backend for CpuBackend {
+    /// The host store is the store: nothing to copy.
+    fn upload(&mut self, _: &mut State<'_>) {}
+
+    fn download(&mut self, _: &mut State<'_>) {}
+
+    fn reorder(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
+        reorder(s, ctx);
+    }
+
+    fn intermediate_positions(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
+        self.work.start.save(s.particles);
+        positions::intermediate_position(s.particles, ctx.period, ctx.dt);
+    }
+
+    fn neighbours(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
+        neighbours_at_positions(s, ctx);
+    }
+
+    fn free_surface(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
+        detect_free_surface(s, ctx);
+    }
+
+    fn open_boundary_values(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
+        let p = &mut *s.particles;
+        open_boundary::set_inlet_velocity(p, ctx.case);
+        if let Some((x_out, len)) = ctx.open.outlet {
+            open_boundary::interpolate_outlet(p, s.grid, ctx.period, x_out);
+            if ctx.case.outlet.pressure == OutletPressure::Zero {
+                outlet_zero_pressure(p, x_out + 0.5 * len);
+            }
+        }
+    }
+
+    fn dummies(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
+        let pr = ctx.params;
+        boundary::update_dummies(s.particles, ctx.period, pr.gx, pr.gy);
+    }
+
+    fn predictor(
+        &mut self,
+        s: &mut State<'_>,
+        ctx: &StepContext<'_>,
+    ) -> Result<[SolveStats; 2], StepError> {
+        let w = &mut self.work;
+        w.resize(s.particles.len());
+        let p = &mut *s.particles;
+        operators::gradient(&p.p, &p.vol, s.lists, s.geo, &mut w.gx, &mut w.gy);
+        let vecs = PredictorVectors {
+            gpx: &w.gx,
+            gpy: &w.gy,
+            rhs: &mut w.rhs,
+            sol: &mut w.sol,
+            ws: &mut w.ws,
+        };
+        let st = predictor::predictor(p, s.lists, s.geo, ctx, &mut w.viscous, vecs)?;
+        check_finite(p, "predictor", &p.u)?;
+        Ok(st)
+    }
+
+    fn pressure_increment(
+        &mut self,
+        s: &mut State<'_>,
+        ctx: &StepContext<'_>,
+    ) -> Result<SolveStats, StepError> {
+        let w = &mut self.work;
+        let nb = Near {
+            lists: s.lists,
+            geo: s.geo,
+        };
+        let vecs = PressureVectors {
+            gpx: &w.gx,
+            gpy: &w.gy,
+            rhs: &mut w.rhs,
+            div: &mut w.div,
+            dp: &mut w.dp,
+            ws: &mut w.ws,
+        };
+        let st = pressure::pressure_increment(s.particles, nb, ctx, &mut w.pressure, vecs)?;
+        check_finite(s.particles, "pressure", &w.dp)?;
+        Ok(st)
+    }
+
+    /// Dummies take their boundary particle's new pressure at once: at an inlet a dummy
+    /// becomes the boundary particle when its predecessor melts, and must not carry a
+    /// stale value.
+    fn correction(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
+        let w = &mut self.work;
+        let nb = Near {
+            lists: s.lists,
+            geo: s.geo,
+        };
+        pressure::correct(s.particles, nb, ctx.dt, &w.dp, &mut w.gx, &mut w.gy);
+        self.dummies(s, ctx);
+    }
+
+    fn max_divergence(&mut self, s: &mut State<'_>, _: &StepContext<'_>) -> f64 {
+        let w = &mut self.work;
+        let p = &*s.particles;
+        operators::divergence(&p.u, &p.v, &p.vol, s.lists, s.geo, &mut w.div);
+        (0..p.len())
+            .filter(|&i| p.kind[i] == Kind::Fluid && !p.is_free_surface(i))
+            .map(|i| w.div[i].abs())
+            .fold(0.0, f64::max)
+    }
+
+    fn final_positions(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
+        positions::final_position(s.particles, ctx.period, ctx.dt, &self.work.start);
+    }
+
+    fn shifting(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
+        if ctx.case.shifting.enabled {
+            shift(s, ctx, &mut self.work);
+        }
+    }
+
+    fn open_boundary_transfer(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) -> Transfers {
+        open_boundary::transfer(s.particles, ctx.open, ctx.case, ctx.lanes)
+    }
+
+    fn check_positions(
+        &mut self,
+        s: &mut State<'_>,
+        ctx: &StepContext<'_>,
+    ) -> Result<(), StepError> {
+        let p = &*s.particles;
+        check_finite(p, "position", &p.x)?;
+        check_finite(p, "position", &p.y)?;
+        check_inside(p, ctx)
+    }
+
+    fn statistics(&mut self, s: &mut State<'_>, _: &StepContext<'_>) -> StepTotals {
+        let p = &*s.particles;
+        (0..p.len())
+            .filter(|&i| p.kind[i] == Kind::Fluid)
+            .map(|i| StepTotals::of(p.vol[i], p.u[i], p.v[i], p.is_free_surface(i)))
+            .fold(StepTotals::default(), StepTotals::combine)
+    }
+}
+
+/// Reorder in cell order (section 2.10): neighbours drift apart in memory slowly. The
+/// free-surface normals belong to particles: they are reset until the next detection.
+pub fn reorder(s: &mut State<'_>, ctx: &StepContext<'_>) {
+    let n = s.particles.len();
+    *s.grid = neighbours::sort_into_cells(s.particles, ctx.period);
+    s.normal.clear();
+    s.normal.resize(n, [0.0; 2]);
+}
+
+/// Neighbour lists at the current positions and the correction matrices (eqs. 3-5).
+pub fn neighbours_at_positions(s: &mut State<'_>, ctx: &StepContext<'_>) {
+    let p = &*s.particles;
+    *s.grid = CellGrid::build(&p.x, &p.y, neighbours::max_support(&p.h), ctx.period);
+    lists_and_correction(s, ctx);
+}
+
+/// Neighbour lists from the cell grid of the state, then the correction matrices.
+pub fn lists_and_correction(s: &mut State<'_>, ctx: &StepContext<'_>) {
+    let p = &*s.particles;
+    neighbours::build_lists(p, s.grid, ctx.period, s.lists);
+    operators::correction_matrices(&p.vol, s.lists, s.geo);
+}
+
+/// Free-surface detection (section 2.4) at the current geometry; p = 0 there.
+pub fn detect_free_surface(s: &mut State<'_>, ctx: &StepContext<'_>) {
+    let n = s.particles.len();
+    let case = ctx.case;
+    if !case.free_surface.enabled {
+        s.normal.clear();
+        s.normal.resize(n, [0.0; 2]);
+        return;
+    }
+    let det = free_surface::Detection {
+        radius: case.free_surface.scan_radius * ctx.params.h,
+        eigenvalue_threshold: case.free_surface.eigenvalue_threshold,
+    };
+    free_surface::detect(s.particles, s.lists, s.geo, &det, ctx.params.h, s.normal);
+    let p = &mut *s.particles;
+    for i in 0..n {
+        if matches!(p.kind[i], Kind::Fluid | Kind::Outlet) && p.is_free_surface(i) {
+            p.p[i] = 0.0;
+        }
+    }
+}
+
+/// p = 0 in the outer half of the outlet buffer (x >= `from`): the pressure level of a
+/// domain without a free surface.
+fn outlet_zero_pressure(p: &mut Particles, from: f64) {
+    for i in 0..p.len() {
+        if p.kind[i] == Kind::Outlet && p.x[i] >= from {
+            p.p[i] = 0.0;
+        }
+    }
+}
+
+fn check_finite(p: &Particles, stage: &'static str, f: &[f64]) -> Result<(), StepError> {
+    if let Some(i) = f.iter().position(|v| !v.is_finite()) {
+        return Err(StepError::NotFinite {
+            stage,
+            particle: p.id[i] as usize,
+            x: p.x[i],
+            y: p.y[i],
+            kind: p.kind[i],
+        });
+    }
+    Ok(())
+}
+
+/// Fluid particles must stay inside the domain (walls are on its edges; an open side
+/// lets the fluid rise, but not past the domain's extent).
+fn check_inside(p: &Particles, ctx: &StepContext<'_>) -> Result<(), StepError> {
+    let d = &ctx.case.domain;
+    let period = ctx.period;
+    // Slack of one spacing: a particle may touch the wall line between steps.
+    let e = ctx.params.dx;
+    for i in 0..p.len() {
+        if p.kind[i] != Kind::Fluid {
+            continue;
+        }
+        let out_x = !period.periodic_x && (p.x[i] < d.x[0] - e || p.x[i] > d.x[1] + e);
+        let out_y = !period.periodic_y && (p.y[i] < d.y[0] - e || p.y[i] > d.y[1] + e);
+        if out_x || out_y {
+            return Err(StepError::Escaped {
+                particle: p.id[i] as usize,
+                x: p.x[i],
+                y: p.y[i],
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Modified particle shifting (eqs. 32-36) at the new positions.
+fn shift(s: &mut State<'_>, ctx: &StepContext<'_>, w: &mut Workspace) {
+    let pr = ctx.params;
+    let cs = &ctx.case.shifting;
+    let sp = shifting::ShiftParams {
+        c: cs.coefficient,
+        c_fs: cs.coefficient * cs.free_surface_factor,
+        u_ref: pr.u_ref,
+        dt: ctx.dt,
+        ghost_dx: pr.dx,
+        ghost_layers: pr.dummy_layers,
+    };
+    let p = &mut *s.particles;
+    let n = p.len();
+    shifting::ghosts_into(p, s.normal, &sp, &mut w.ghosts);
+    let support = neighbours::max_support(&p.h);
+    let (gxs, gys) = (&w.ghosts.x, &w.ghosts.y);
+    w.ghost_grid = CellGrid::build(gxs, gys, support, ctx.period);
+    w.shift.resize(n, [0.0; 2]);
+    let ghosts = Ghosts {
+        x: gxs,
+        y: gys,
+        vol: &w.ghosts.vol,
+        grid: &w.ghost_grid,
+        support,
+    };
+    shifting::shift_vectors(p, s.lists, ctx.period, s.normal, &ghosts, &sp, &mut w.shift);
+    // Eq. (36): first-order Taylor correction of u and p with corrected gradients.
+    for (field, is_p) in [(0, false), (1, false), (2, true)] {
+        let f: &[f64] = match field {
+            0 => &p.u,
+            1 => &p.v,
+            _ => &p.p,
+        };
+        operators::gradient(f, &p.vol, s.lists, s.geo, &mut w.gx, &mut w.gy);
+        let f: &mut [f64] = match field {
+            0 => &mut p.u,
+            1 => &mut p.v,
+            _ => &mut p.p,
+        };
+        for i in 0..n {
+            if p.kind[i] != Kind::Fluid || (is_p && p.colour[i] < 0.5) {
+                continue;
+            }
+            let [sx, sy] = w.shift[i];
+            f[i] += w.gx[i] * sx + w.gy[i] * sy;
+        }
+    }
+    for i in 0..n {
+        if p.kind[i] == Kind::Fluid {
+            let [sx, sy] = w.shift[i];
+            p.x[i] += sx;
+            p.y[i] += sy;
+            ctx.period.wrap(&mut p.x[i], &mut p.y[i]);
+        }
+    }
+}

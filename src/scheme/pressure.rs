@@ -1,0 +1,264 @@
+//! Steps 3 and 4 of section 2.5: the pressure Poisson equation for the increment,
+//! eqs. (11) and (24), and the correction, eqs. (12) and (13).
+
+use super::assemble::{assemble_into, Assembly};
+use super::backend::StepContext;
+use super::solve::{solve, LinearSolve, PreconditionerSlot, Solve, System};
+use super::StepError;
+use crate::linalg::{BicgstabWorkspace, CsrMatrix, SolveStats};
+use crate::neighbours::NeighbourLists;
+use crate::operators::{self, Geometry, RhieChow};
+use crate::particles::{Kind, Particles};
+use rayon::prelude::*;
+
+/// The pressure Poisson matrix -lap (eq. 11) and which rows are unknowns.
+#[derive(Debug, Default)]
+pub struct PressureMatrix {
+    pub a: CsrMatrix,
+    /// Rows solved for: fluid off the free surface, wall and inlet boundary particles
+    /// with a fluid neighbour, outlet particles outside the p = 0 zone. Every other row
+    /// is an identity (dp = 0).
+    pub active: Vec<bool>,
+    /// Row pinned to dp = 0 when there is no Dirichlet row (usize::MAX otherwise).
+    pub pin: usize,
+    pub has_dirichlet: bool,
+}
+
+/// Storage of the pressure system, reused every step.
+#[derive(Debug, Default)]
+pub struct PressureWork {
+    pub matrix: PressureMatrix,
+    pub assembly: Assembly,
+    pub pc: PreconditionerSlot,
+}
+
+/// Assemble -lap dp with the Schwaiger Laplacian; each dummy's coefficient goes into its
+/// boundary particle's column (section 2.3). `outlet_zero_from`: outlet particles at or
+/// beyond this x are Dirichlet (p = 0).
+pub fn pressure_matrix(
+    p: &Particles,
+    lists: &NeighbourLists,
+    geo: &Geometry,
+    outlet_zero_from: Option<f64>,
+) -> PressureMatrix {
+    let mut m = PressureMatrix::default();
+    let mut assembly = Assembly::default();
+    let near = Near { lists, geo };
+    pressure_matrix_into(p, near, outlet_zero_from, &mut m, &mut assembly);
+    m
+}
+
+/// Neighbour lists and correction matrices at x*: what the operators need.
+#[derive(Clone, Copy)]
+pub struct Near<'a> {
+    pub lists: &'a NeighbourLists,
+    pub geo: &'a Geometry,
+}
+
+/// As [`pressure_matrix`], into reused storage.
+pub fn pressure_matrix_into(
+    p: &Particles,
+    near: Near<'_>,
+    outlet_zero_from: Option<f64>,
+    m: &mut PressureMatrix,
+    assembly: &mut Assembly,
+) {
+    let Near { lists, geo } = near;
+    let n = p.len();
+    let pp = p;
+    let outlet_zero = |i: usize| outlet_zero_from.is_some_and(|x| pp.x[i] >= x);
+    // Active rows: fluid off the surface, wall and inlet boundary particles with a
+    // fluid neighbour, outlet particles outside the p = 0 zone.
+    m.active.resize(n, false);
+    m.active.par_iter_mut().enumerate().for_each(|(i, a)| {
+        *a = match pp.kind[i] {
+            Kind::Fluid => !pp.is_free_surface(i),
+            Kind::Wall | Kind::InletBoundary => lists
+                .of(i)
+                .iter()
+                .any(|q| pp.kind[q.j as usize] == Kind::Fluid),
+            Kind::Outlet => !outlet_zero(i) && !pp.is_free_surface(i),
+            Kind::WallDummy | Kind::InletDummy => false,
+        }
+    });
+    let active = &m.active;
+    let has_dirichlet = (0..n).any(|i| {
+        (matches!(pp.kind[i], Kind::Fluid | Kind::Outlet) && pp.is_free_surface(i))
+            || (pp.kind[i] == Kind::Outlet && outlet_zero(i))
+    });
+    let pin = if has_dirichlet {
+        usize::MAX
+    } else {
+        (0..n).find(|&i| active[i]).unwrap_or(usize::MAX)
+    };
+    let col_of = |j: usize| -> usize {
+        if pp.kind[j].is_dummy() {
+            pp.link[j] as usize
+        } else {
+            j
+        }
+    };
+    let row = |i: usize, e: &mut Vec<(u32, f64)>| {
+        if !active[i] || i == pin {
+            e.push((i as u32, 1.0));
+            return;
+        }
+        let k = 2.0 * geo.lap_l[i];
+        let mut diag = 0.0;
+        for q in lists.of(i) {
+            let c = col_of(q.j as usize);
+            if c == i {
+                continue;
+            }
+            let w = k * operators::laplacian_coeff(geo, i, q, &pp.vol);
+            diag += w;
+            if active[c] {
+                e.push((c as u32, -w));
+            }
+        }
+        e.push((i as u32, diag));
+    };
+    assemble_into(n, row, &mut m.a, assembly);
+    m.pin = pin;
+    m.has_dirichlet = has_dirichlet;
+}
+
+/// The vectors the pressure stage reads and writes.
+pub struct PressureVectors<'a> {
+    /// grad p^n (for the Rhie-Chow term).
+    pub gpx: &'a [f64],
+    pub gpy: &'a [f64],
+    pub rhs: &'a mut [f64],
+    pub div: &'a mut [f64],
+    /// The increment dp (output).
+    pub dp: &'a mut [f64],
+    pub ws: &'a mut BicgstabWorkspace,
+}
+
+/// Eq. (11): lap dp = div u* / dt, solved as -lap dp = -div u*/dt for fluid particles off
+/// the free surface and wall boundary particles that see fluid. div u* is the Rhie-Chow
+/// divergence (eq. 24) with p^n (or the plain corrected divergence when disabled).
+/// A dummy's dp equals its boundary particle's, so its coefficient is summed into that
+/// column (section 2.3); free-surface particles have dp = 0 (Dirichlet, p = 0).
+/// Without any Dirichlet row (closed or periodic domains) the system is singular up to
+/// a constant: the source's mean is removed and one row is pinned to dp = 0.
+pub fn pressure_increment(
+    p: &mut Particles,
+    near: Near<'_>,
+    ctx: &StepContext<'_>,
+    work: &mut PressureWork,
+    vecs: PressureVectors<'_>,
+) -> Result<SolveStats, StepError> {
+    let Near { lists, geo } = near;
+    let dt = ctx.dt;
+    let PressureVectors {
+        gpx,
+        gpy,
+        rhs,
+        div,
+        dp,
+        ws,
+    } = vecs;
+    let n = p.len();
+    if ctx.case.rhie_chow.enabled {
+        let rc = RhieChow {
+            u: &p.u,
+            v: &p.v,
+            p: &p.p,
+            gpx,
+            gpy,
+            dt,
+        };
+        operators::rhie_chow_divergence(&rc, &p.vol, lists, geo, div);
+    } else {
+        operators::divergence(&p.u, &p.v, &p.vol, lists, geo, div);
+    }
+    pressure_matrix_into(
+        p,
+        near,
+        ctx.outlet_zero_from(),
+        &mut work.matrix,
+        &mut work.assembly,
+    );
+    let PressureMatrix {
+        a,
+        active,
+        pin,
+        has_dirichlet,
+    } = &work.matrix;
+    let (pin, has_dirichlet) = (*pin, *has_dirichlet);
+    rhs.par_iter_mut().enumerate().for_each(|(i, r)| {
+        *r = if active[i] && i != pin {
+            -div[i] / dt
+        } else {
+            0.0
+        };
+    });
+    if !has_dirichlet {
+        let (s, c) = (0..n)
+            .filter(|&i| active[i] && i != pin)
+            .fold((0.0, 0usize), |(s, c), i| (s + rhs[i], c + 1));
+        let mean = s / c.max(1) as f64;
+        for i in 0..n {
+            if active[i] && i != pin {
+                rhs[i] -= mean;
+            }
+        }
+    }
+    dp.fill(0.0);
+    let pc = work
+        .pc
+        .rebuild(a, ctx.case.solver.preconditioner, System::Pressure)?;
+    let opts = ctx.solver_options();
+    let ls = LinearSolve {
+        a,
+        pc,
+        opts: &opts,
+        which: Solve::Pressure,
+    };
+    let st = solve(&ls, rhs, dp, ws)?;
+    // Dummies share their boundary particle's increment; inactive walls stay.
+    for i in 0..n {
+        if p.kind[i].is_dummy() {
+            dp[i] = dp[p.link[i] as usize];
+        } else if !active[i] {
+            dp[i] = 0.0;
+        }
+    }
+    if !has_dirichlet {
+        // Fix the free constant: zero mean increment over fluid particles.
+        let (s, c) = (0..n)
+            .filter(|&i| p.kind[i] == Kind::Fluid)
+            .fold((0.0, 0usize), |(s, c), i| (s + dp[i], c + 1));
+        let mean = s / c.max(1) as f64;
+        for d in dp.iter_mut() {
+            *d -= mean;
+        }
+    }
+    Ok(st)
+}
+
+/// Eqs. (12), (13): u^{n+1} = u* - dt grad dp, p^{n+1} = p^n + dp. Dummy pressures are
+/// refreshed from their boundary particles at the next step.
+pub fn correct(
+    p: &mut Particles,
+    near: Near<'_>,
+    dt: f64,
+    dp: &[f64],
+    gx: &mut [f64],
+    gy: &mut [f64],
+) {
+    let Near { lists, geo } = near;
+    operators::gradient(dp, &p.vol, lists, geo, gx, gy);
+    for i in 0..p.len() {
+        match p.kind[i] {
+            Kind::Fluid => {
+                p.u[i] -= dt * gx[i];
+                p.v[i] -= dt * gy[i];
+                p.p[i] += dp[i];
+            }
+            Kind::Wall | Kind::InletBoundary | Kind::Outlet => p.p[i] += dp[i],
+            Kind::WallDummy | Kind::InletDummy => {}
+        }
+    }
+}
