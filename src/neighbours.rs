@@ -4,7 +4,7 @@
 //! lists (row = particle, entries = neighbours within the pair support 2 h_ij).
 
 use crate::kernel;
-use crate::particles::{Particles, Periodicity};
+use crate::particles::{Particles, Periodicity, ReorderScratch};
 use rayon::prelude::*;
 
 /// One neighbour j of particle i: x_ij = x_j - x_i (minimum image) and the kernel
@@ -28,6 +28,8 @@ impl Pair {
 /// sorted by cell scan order (ascending index apart from periodic wrap). Self excluded.
 #[derive(Debug, Clone, Default)]
 pub struct NeighbourLists {
+    /// Scratch of `build_lists`: pairs per row.
+    counts: Vec<usize>,
     pub row_ptr: Vec<usize>,
     pub pairs: Vec<Pair>,
 }
@@ -63,45 +65,51 @@ pub struct CellGrid {
     pub periodic_y: bool,
     pub cell_start: Vec<usize>,
     pub order: Vec<u32>,
+    /// Scratch of `rebuild`: the cell of each point, the next free slot of each cell.
+    cells: Vec<u32>,
+    next: Vec<usize>,
 }
 
 impl CellGrid {
     /// Bin points into cells of at least `cell_size` (the largest pair support).
     /// Along a periodic axis the grid covers the period exactly, with at least 3 cells.
     pub fn build(x: &[f64], y: &[f64], cell_size: f64, period: &Periodicity) -> CellGrid {
+        let mut g = CellGrid::default();
+        g.rebuild(x, y, cell_size, period);
+        g
+    }
+
+    /// As [`CellGrid::build`], into this grid's storage (no allocation once it has
+    /// held as many points and cells).
+    pub fn rebuild(&mut self, x: &[f64], y: &[f64], cell_size: f64, period: &Periodicity) {
         assert!(cell_size > 0.0 && cell_size.is_finite());
         let (x0, cell_w, nx) = axis(x, cell_size, period.periodic_x, period.xmin, period.xmax);
         let (y0, cell_h, ny) = axis(y, cell_size, period.periodic_y, period.ymin, period.ymax);
-        let mut g = CellGrid {
-            x0,
-            y0,
-            cell_w,
-            cell_h,
-            nx,
-            ny,
-            periodic_x: period.periodic_x,
-            periodic_y: period.periodic_y,
-            cell_start: vec![0; nx * ny + 1],
-            order: vec![0; x.len()],
-        };
+        let g = self;
+        (g.x0, g.y0, g.cell_w, g.cell_h, g.nx, g.ny) = (x0, y0, cell_w, cell_h, nx, ny);
+        (g.periodic_x, g.periodic_y) = (period.periodic_x, period.periodic_y);
+        g.cell_start.clear();
+        g.cell_start.resize(nx * ny + 1, 0);
+        g.order.resize(x.len(), 0);
         // Counting sort by cell (stable): prefix sum of the counts gives the row pointer.
-        let cells: Vec<u32> = x
-            .par_iter()
+        let mut cells = std::mem::take(&mut g.cells);
+        x.par_iter()
             .zip(y.par_iter())
             .map(|(&xi, &yi)| g.cell_of(xi, yi) as u32)
-            .collect();
+            .collect_into_vec(&mut cells);
         for &c in &cells {
             g.cell_start[c as usize + 1] += 1;
         }
         for c in 0..nx * ny {
             g.cell_start[c + 1] += g.cell_start[c];
         }
-        let mut next = g.cell_start.clone();
+        let mut next = std::mem::take(&mut g.next);
+        next.clone_from(&g.cell_start);
         for (i, &c) in cells.iter().enumerate() {
             g.order[next[c as usize]] = i as u32;
             next[c as usize] += 1;
         }
-        g
+        (g.cells, g.next) = (cells, next);
     }
 
     #[inline]
@@ -180,12 +188,23 @@ pub fn max_support(h: &[f64]) -> f64 {
 /// Reorder the particles in cell order (paper section 2.10, "particle re-ordering") and
 /// return the grid, whose `order` is then the identity.
 pub fn sort_into_cells(p: &mut Particles, period: &Periodicity) -> CellGrid {
-    let mut grid = CellGrid::build(&p.x, &p.y, max_support(&p.h), period);
-    p.reorder(&grid.order);
+    let mut grid = CellGrid::default();
+    sort_into_cells_in(p, period, &mut grid, &mut ReorderScratch::default());
+    grid
+}
+
+/// As [`sort_into_cells`], into `grid`, permuting with the buffers of `scratch`.
+pub fn sort_into_cells_in(
+    p: &mut Particles,
+    period: &Periodicity,
+    grid: &mut CellGrid,
+    scratch: &mut ReorderScratch,
+) {
+    grid.rebuild(&p.x, &p.y, max_support(&p.h), period);
+    p.reorder_with(&grid.order, scratch);
     for (k, o) in grid.order.iter_mut().enumerate() {
         *o = k as u32;
     }
-    grid
 }
 
 /// Build the compressed-row neighbour lists of `p` (already binned in `grid`):
@@ -226,32 +245,31 @@ pub fn build_lists(
     };
     lists.row_ptr.resize(n + 1, 0);
     lists.row_ptr[0] = 0;
-    let counts: Vec<usize> = (0..n)
+    (0..n)
         .into_par_iter()
         .map(|i| visit_pairs(i, None))
-        .collect();
+        .collect_into_vec(&mut lists.counts);
     for i in 0..n {
-        lists.row_ptr[i + 1] = lists.row_ptr[i] + counts[i];
+        lists.row_ptr[i + 1] = lists.row_ptr[i] + lists.counts[i];
     }
     lists.pairs.resize(lists.row_ptr[n], Pair::default());
-    // Disjoint output slices per block of particles, filled in parallel.
+    // Disjoint output slices per block of particles, filled in parallel: the rows are
+    // halved (on block boundaries) down to single blocks.
     const BLOCK: usize = 1024;
-    let mut slices: Vec<(usize, &mut [Pair])> = Vec::with_capacity(n / BLOCK + 1);
-    let mut rest: &mut [Pair] = &mut lists.pairs;
-    let mut start = 0;
-    while start < n {
-        let end = (start + BLOCK).min(n);
-        let len = lists.row_ptr[end] - lists.row_ptr[start];
-        let (a, b) = rest.split_at_mut(len);
-        slices.push((start, a));
-        rest = b;
-        start = end;
-    }
     let row_ptr = &lists.row_ptr;
-    slices.into_par_iter().for_each(|(s, out)| {
+    let whole = (0, n, &mut lists.pairs[..]);
+    rayon::iter::split(whole, |(s, e, out)| {
+        let blocks = (e - s).div_ceil(BLOCK);
+        if blocks <= 1 {
+            return ((s, e, out), None);
+        }
+        let mid = s + blocks / 2 * BLOCK;
+        let (a, b) = out.split_at_mut(row_ptr[mid] - row_ptr[s]);
+        ((s, mid, a), Some((mid, e, b)))
+    })
+    .for_each(|(s, e, out)| {
         let base = row_ptr[s];
-        let end = (s + BLOCK).min(n);
-        for i in s..end {
+        for i in s..e {
             let a = row_ptr[i] - base;
             let b = row_ptr[i + 1] - base;
             visit_pairs(i, Some(&mut out[a..b]));

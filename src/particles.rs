@@ -112,31 +112,45 @@ impl Particles {
     /// Permute every array so that new index k holds old particle `order[k]`;
     /// links are remapped to the new indices.
     pub fn reorder(&mut self, order: &[u32]) {
+        self.reorder_with(order, &mut ReorderScratch::default());
+    }
+
+    /// As [`Particles::reorder`], permuting through the buffers of `scratch` (each
+    /// array swaps storage with its buffer: no allocation once they hold n entries).
+    pub fn reorder_with(&mut self, order: &[u32], scratch: &mut ReorderScratch) {
         let n = self.len();
         assert_eq!(order.len(), n);
-        let mut inverse = vec![0u32; n];
+        let ReorderScratch {
+            inverse,
+            f64s,
+            kinds,
+            u32s,
+        } = scratch;
+        inverse.clear();
+        inverse.resize(n, 0);
         for (k, &o) in order.iter().enumerate() {
             inverse[o as usize] = k as u32;
         }
-        fn perm<T: Copy>(v: &mut Vec<T>, order: &[u32]) {
-            let new: Vec<T> = order.iter().map(|&o| v[o as usize]).collect();
-            *v = new;
+        fn perm<T: Copy>(v: &mut Vec<T>, order: &[u32], tmp: &mut Vec<T>) {
+            tmp.clear();
+            tmp.extend(order.iter().map(|&o| v[o as usize]));
+            std::mem::swap(v, tmp);
         }
-        perm(&mut self.x, order);
-        perm(&mut self.y, order);
-        perm(&mut self.u, order);
-        perm(&mut self.v, order);
-        perm(&mut self.p, order);
-        perm(&mut self.vol, order);
-        perm(&mut self.h, order);
-        perm(&mut self.kind, order);
-        perm(&mut self.colour, order);
-        perm(&mut self.link, order);
-        perm(&mut self.nx, order);
-        perm(&mut self.ny, order);
-        perm(&mut self.wall_dist, order);
-        perm(&mut self.id, order);
-        perm(&mut self.lane, order);
+        perm(&mut self.x, order, f64s);
+        perm(&mut self.y, order, f64s);
+        perm(&mut self.u, order, f64s);
+        perm(&mut self.v, order, f64s);
+        perm(&mut self.p, order, f64s);
+        perm(&mut self.vol, order, f64s);
+        perm(&mut self.h, order, f64s);
+        perm(&mut self.kind, order, kinds);
+        perm(&mut self.colour, order, f64s);
+        perm(&mut self.link, order, u32s);
+        perm(&mut self.nx, order, f64s);
+        perm(&mut self.ny, order, f64s);
+        perm(&mut self.wall_dist, order, f64s);
+        perm(&mut self.id, order, u32s);
+        perm(&mut self.lane, order, u32s);
         for l in self.link.iter_mut() {
             if *l != NO_LINK {
                 *l = inverse[*l as usize];
@@ -244,4 +258,13 @@ mod tests {
         d.wrap(&mut x, &mut y);
         assert!((x - 0.25).abs() < 1e-15 && y == 3.0);
     }
+}
+
+/// Buffers of [`Particles::reorder_with`], one per element type.
+#[derive(Debug, Clone, Default)]
+pub struct ReorderScratch {
+    inverse: Vec<u32>,
+    f64s: Vec<f64>,
+    kinds: Vec<Kind>,
+    u32s: Vec<u32>,
 }

@@ -45,7 +45,15 @@ fn detect_all(s: &mut Set) {
         radius: H,
         eigenvalue_threshold: 0.75,
     };
-    detect(&mut s.p, &s.lists, &s.geo, &det, H, &mut s.normal);
+    detect(
+        &mut s.p,
+        &s.lists,
+        &s.geo,
+        &det,
+        H,
+        &mut s.normal,
+        &mut Vec::new(),
+    );
 }
 
 /// Lattice sites (a, b) -> positions.

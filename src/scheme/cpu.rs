@@ -2,7 +2,7 @@
 //! where a stage is a map over particles.
 
 use super::backend::{Backend, State, StepContext, StepTotals};
-use super::open_boundary::{self, Transfers};
+use super::open_boundary::{self, LaneWork, Transfers};
 use super::positions::{self, StartOfStep};
 use super::predictor::{self, PredictorVectors, ViscousWork};
 use super::pressure::{self, Near, PressureVectors, PressureWork};
@@ -12,7 +12,7 @@ use crate::config::OutletPressure;
 use crate::linalg::{BicgstabWorkspace, SolveStats};
 use crate::neighbours::{self, CellGrid};
 use crate::operators;
-use crate::particles::{Kind, Particles};
+use crate::particles::{Kind, Particles, ReorderScratch};
 
 /// Arrays reused every step, sized by the first steps.
 #[derive(Debug, Default)]
@@ -28,6 +28,10 @@ pub struct Workspace {
     shift: Vec<[f64; 2]>,
     ghosts: GhostSet,
     ghost_grid: CellGrid,
+    reorder: ReorderScratch,
+    /// New colours and normals of the free-surface detection.
+    detection: Vec<(f64, [f64; 2])>,
+    lanes: LaneWork,
     ws: BicgstabWorkspace,
     viscous: ViscousWork,
     pressure: PressureWork,
@@ -62,7 +66,7 @@ impl Backend for CpuBackend {
     fn download(&mut self, _: &mut State<'_>) {}
 
     fn reorder(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
-        reorder(s, ctx);
+        reorder(s, ctx, &mut self.work.reorder);
     }
 
     fn intermediate_positions(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
@@ -75,7 +79,7 @@ impl Backend for CpuBackend {
     }
 
     fn free_surface(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
-        detect_free_surface(s, ctx);
+        detect_free_surface(s, ctx, &mut self.work.detection);
     }
 
     fn open_boundary_values(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
@@ -172,7 +176,8 @@ impl Backend for CpuBackend {
     }
 
     fn open_boundary_transfer(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) -> Transfers {
-        open_boundary::transfer(s.particles, ctx.open, ctx.case, ctx.lanes)
+        let w = &mut self.work.lanes;
+        open_boundary::transfer(s.particles, ctx.open, ctx.case, ctx.lanes, w)
     }
 
     fn check_positions(
@@ -197,9 +202,9 @@ impl Backend for CpuBackend {
 
 /// Reorder in cell order (section 2.10): neighbours drift apart in memory slowly. The
 /// free-surface normals belong to particles: they are reset until the next detection.
-pub fn reorder(s: &mut State<'_>, ctx: &StepContext<'_>) {
+fn reorder(s: &mut State<'_>, ctx: &StepContext<'_>, scratch: &mut ReorderScratch) {
     let n = s.particles.len();
-    *s.grid = neighbours::sort_into_cells(s.particles, ctx.period);
+    neighbours::sort_into_cells_in(s.particles, ctx.period, s.grid, scratch);
     s.normal.clear();
     s.normal.resize(n, [0.0; 2]);
 }
@@ -207,7 +212,8 @@ pub fn reorder(s: &mut State<'_>, ctx: &StepContext<'_>) {
 /// Neighbour lists at the current positions and the correction matrices (eqs. 3-5).
 pub fn neighbours_at_positions(s: &mut State<'_>, ctx: &StepContext<'_>) {
     let p = &*s.particles;
-    *s.grid = CellGrid::build(&p.x, &p.y, neighbours::max_support(&p.h), ctx.period);
+    s.grid
+        .rebuild(&p.x, &p.y, neighbours::max_support(&p.h), ctx.period);
     lists_and_correction(s, ctx);
 }
 
@@ -219,7 +225,11 @@ pub fn lists_and_correction(s: &mut State<'_>, ctx: &StepContext<'_>) {
 }
 
 /// Free-surface detection (section 2.4) at the current geometry; p = 0 there.
-pub fn detect_free_surface(s: &mut State<'_>, ctx: &StepContext<'_>) {
+fn detect_free_surface(
+    s: &mut State<'_>,
+    ctx: &StepContext<'_>,
+    scratch: &mut Vec<(f64, [f64; 2])>,
+) {
     let n = s.particles.len();
     let case = ctx.case;
     if !case.free_surface.enabled {
@@ -231,7 +241,8 @@ pub fn detect_free_surface(s: &mut State<'_>, ctx: &StepContext<'_>) {
         radius: case.free_surface.scan_radius * ctx.params.h,
         eigenvalue_threshold: case.free_surface.eigenvalue_threshold,
     };
-    free_surface::detect(s.particles, s.lists, s.geo, &det, ctx.params.h, s.normal);
+    let h = ctx.params.h;
+    free_surface::detect(s.particles, s.lists, s.geo, &det, h, s.normal, scratch);
     let p = &mut *s.particles;
     for i in 0..n {
         if matches!(p.kind[i], Kind::Fluid | Kind::Outlet) && p.is_free_surface(i) {
@@ -304,7 +315,7 @@ fn shift(s: &mut State<'_>, ctx: &StepContext<'_>, w: &mut Workspace) {
     shifting::ghosts_into(p, s.normal, &sp, &mut w.ghosts);
     let support = neighbours::max_support(&p.h);
     let (gxs, gys) = (&w.ghosts.x, &w.ghosts.y);
-    w.ghost_grid = CellGrid::build(gxs, gys, support, ctx.period);
+    w.ghost_grid.rebuild(gxs, gys, support, ctx.period);
     w.shift.resize(n, [0.0; 2]);
     let ghosts = Ghosts {
         x: gxs,

@@ -35,6 +35,8 @@ const NORMAL_MIN: f64 = 0.05;
 /// region around the axis n: for |x_ij| >= sqrt(2) R, inside the circle of radius R about
 /// T = x_i + R n; for |x_ij| < sqrt(2) R, inside the square |n_perp . x_jT| + |n . x_jT| < R.
 /// Non-candidates keep their colour (step 2 of section 2.4).
+/// `scratch` holds the new colours and normals until all are computed (its storage is
+/// reused from call to call).
 pub fn detect(
     p: &mut Particles,
     lists: &NeighbourLists,
@@ -42,6 +44,7 @@ pub fn detect(
     det: &Detection,
     h: f64,
     normal: &mut Vec<[f64; 2]>,
+    scratch: &mut Vec<(f64, [f64; 2])>,
 ) {
     let n = p.len();
     normal.resize(n, [0.0; 2]);
@@ -49,7 +52,7 @@ pub fn detect(
     let kind = &p.kind;
     let vol = &p.vol;
     let r = det.radius;
-    let new: Vec<(f64, [f64; 2])> = (0..n)
+    (0..n)
         .into_par_iter()
         .map(|i| {
             // Outlet particles too: the paper sets p = 0 at outlet particles on the surface.
@@ -102,8 +105,8 @@ pub fn detect(
                 (0.0, [nx, ny])
             }
         })
-        .collect();
-    for (i, (c, nn)) in new.into_iter().enumerate() {
+        .collect_into_vec(scratch);
+    for (i, &(c, nn)) in scratch.iter().enumerate() {
         p.colour[i] = c;
         normal[i] = nn;
     }

@@ -248,19 +248,19 @@ impl Simulation {
     /// Neighbour search at the current positions (reordering in cell order when
     /// `reorder`), then the correction matrices.
     pub fn refresh_neighbours(&mut self, reorder: bool) {
-        let (_, mut s, ctx) = self.parts(0.0);
+        let (b, mut s, ctx) = self.parts(0.0);
         if reorder {
-            cpu::reorder(&mut s, &ctx);
+            b.reorder(&mut s, &ctx);
             cpu::lists_and_correction(&mut s, &ctx);
         } else {
-            cpu::neighbours_at_positions(&mut s, &ctx);
+            b.neighbours(&mut s, &ctx);
         }
     }
 
     /// Free-surface detection (section 2.4) at the current geometry; p = 0 there.
     pub fn detect_free_surface(&mut self) {
-        let (_, mut s, ctx) = self.parts(0.0);
-        cpu::detect_free_surface(&mut s, &ctx);
+        let (b, mut s, ctx) = self.parts(0.0);
+        b.free_surface(&mut s, &ctx);
     }
 
     /// Bring the backend's state to the host store (a no-op on the CPU backend); call

@@ -83,7 +83,21 @@ pub struct Transfers {
 /// the fewest particles (ties: the lane whose last particle is nearest the inlet line),
 /// one spacing behind that lane's last particle. Then in each lane the particle nearest
 /// the inlet line is the boundary particle and the others are its dummies.
-pub fn transfer(p: &mut Particles, ob: &OpenBoundaries, case: &Case, lanes: &[f64]) -> Transfers {
+/// Per-lane counts of [`transfer`], kept between steps so that their storage is reused.
+#[derive(Debug, Clone, Default)]
+pub struct LaneWork {
+    count: Vec<usize>,
+    back: Vec<f64>,
+    front: Vec<usize>,
+}
+
+pub fn transfer(
+    p: &mut Particles,
+    ob: &OpenBoundaries,
+    case: &Case,
+    lanes: &[f64],
+    work: &mut LaneWork,
+) -> Transfers {
     let mut t = Transfers::default();
     let n = p.len();
     if let Some(x_in) = ob.inlet {
@@ -106,8 +120,11 @@ pub fn transfer(p: &mut Particles, ob: &OpenBoundaries, case: &Case, lanes: &[f6
         }
         if let Some(x_in) = ob.inlet {
             // Lane occupancy and the x of each lane's last (upstream-most) particle.
-            let mut count = vec![0usize; lanes.len()];
-            let mut back = vec![x_in; lanes.len()];
+            let (count, back) = (&mut work.count, &mut work.back);
+            count.clear();
+            count.resize(lanes.len(), 0);
+            back.clear();
+            back.resize(lanes.len(), x_in);
             for i in 0..n {
                 if p.kind[i].is_inlet() {
                     let l = p.lane[i] as usize;
@@ -140,7 +157,7 @@ pub fn transfer(p: &mut Particles, ob: &OpenBoundaries, case: &Case, lanes: &[f6
         }
     }
     if ob.inlet.is_some() {
-        designate_lanes(p, lanes.len());
+        designate_lanes_with(p, lanes.len(), &mut work.front);
     }
     t
 }
@@ -148,7 +165,13 @@ pub fn transfer(p: &mut Particles, ob: &OpenBoundaries, case: &Case, lanes: &[f6
 /// In each lane the inlet particle nearest the inlet line is the boundary particle; the
 /// others are dummies linked to it.
 pub fn designate_lanes(p: &mut Particles, lanes: usize) {
-    let mut front = vec![usize::MAX; lanes];
+    designate_lanes_with(p, lanes, &mut Vec::new());
+}
+
+/// As [`designate_lanes`], with the storage of `front` for each lane's front particle.
+pub fn designate_lanes_with(p: &mut Particles, lanes: usize, front: &mut Vec<usize>) {
+    front.clear();
+    front.resize(lanes, usize::MAX);
     for i in 0..p.len() {
         if p.kind[i].is_inlet() {
             let l = p.lane[i] as usize;
