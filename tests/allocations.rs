@@ -7,12 +7,15 @@
 //!
 //! Rayon: the steps run inside `ThreadPool::install` on a pool of two threads, so the
 //! calling thread is a pool worker and rayon's jobs go through the workers' own deques
-//! (whose buffers only grow in the warm-up); a thread outside the pool would inject
-//! every job into the global queue, which allocates a block every few dozen jobs, and
-//! that is rayon's cost, not the step's. All threads are counted, so nothing rayon
-//! does inside the pool is hidden.
+//! (whose buffers only grow in the warm-up). Driven from a thread outside the pool,
+//! every parallel loop is injected into rayon's global queue, which allocates a new
+//! block every few dozen jobs: measured with `ISPH_ALLOC_OUTSIDE_POOL=1`, one
+//! allocation every three or four steps, all in rayon's injector. All threads are
+//! counted, so nothing rayon does inside the pool is hidden.
 //!
-//! `ISPH_ALLOC_TRACE=1` prints a backtrace of the first few counted allocations.
+//! `ISPH_ALLOC_TRACE=N` prints a backtrace of the first N counted allocations;
+//! `ISPH_ALLOC_OUTSIDE_POOL=1` drives the steps from the main thread instead (to see
+//! rayon's own allocations; the test then fails).
 //!
 //! Its own test binary (harness = false): no other test runs while it counts.
 
@@ -144,7 +147,12 @@ fn main() {
         .expect("thread pool");
     let mut failed = false;
     for (name, make) in [("tank", tank as fn() -> Simulation), ("cylinder", cylinder)] {
-        let counts = pool.install(|| allocations_per_step(make()));
+        let counts = if std::env::var_os("ISPH_ALLOC_OUTSIDE_POOL").is_some() {
+            // For comparison: the steps driven from a thread outside the pool.
+            allocations_per_step(make())
+        } else {
+            pool.install(|| allocations_per_step(make()))
+        };
         let total: usize = counts.iter().sum();
         println!("{name}: allocations per step after warm-up {counts:?}");
         if total != 0 {

@@ -83,8 +83,6 @@
 //! allocates nothing). No lock, and one hierarchy can be applied from several
 //! threads at once, each with its own workspace.
 
-use std::borrow::Cow;
-
 use rayon::prelude::*;
 
 use super::{
@@ -246,23 +244,24 @@ struct Csr32 {
 }
 
 impl Csr32 {
-    /// Rounds `a` to single precision (in parallel for large matrices).
-    fn from_view(a: View<'_>) -> Self {
-        let values = if a.values.len() > PAR_THRESHOLD {
+    /// Rounds `a` to single precision (in parallel for large matrices), into
+    /// this matrix's storage.
+    fn assign(&mut self, a: View<'_>) {
+        if a.values.len() > PAR_THRESHOLD {
             a.values
                 .par_iter()
                 .with_min_len(PAR_CHUNK)
                 .map(|&v| v as f32)
-                .collect()
+                .collect_into_vec(&mut self.values);
         } else {
-            a.values.iter().map(|&v| v as f32).collect()
-        };
-        Csr32 {
-            nrows: a.nrows,
-            row_ptr: a.row_ptr.to_vec(),
-            col_idx: a.col_idx.to_vec(),
-            values,
+            self.values.clear();
+            self.values.extend(a.values.iter().map(|&v| v as f32));
         }
+        self.nrows = a.nrows;
+        self.row_ptr.clear();
+        self.row_ptr.extend_from_slice(a.row_ptr);
+        self.col_idx.clear();
+        self.col_idx.extend_from_slice(a.col_idx);
     }
 
     fn nnz(&self) -> usize {
@@ -320,77 +319,114 @@ impl Csr32 {
     }
 }
 
-/// Concatenates per-block row data (row lengths, columns, values) into CSR.
-fn concat_blocks(
-    nrows: usize,
-    ncols: usize,
-    blocks: Vec<(Vec<usize>, Vec<u32>, Vec<f64>)>,
-) -> Sparse {
-    let nnz: usize = blocks.iter().map(|b| b.1.len()).sum();
-    let mut row_ptr = Vec::with_capacity(nrows + 1);
-    let mut col_idx = Vec::with_capacity(nnz);
-    let mut values = Vec::with_capacity(nnz);
-    row_ptr.push(0);
-    for (counts, cols, vals) in blocks {
-        for c in counts {
-            row_ptr.push(row_ptr[row_ptr.len() - 1] + c);
-        }
-        col_idx.extend_from_slice(&cols);
-        values.extend_from_slice(&vals);
-    }
-    debug_assert_eq!(row_ptr.len(), nrows + 1);
-    Sparse {
-        nrows,
-        ncols,
-        row_ptr,
-        col_idx,
-        values,
-    }
+/// One block of rows of [`build_rows_into`]: row lengths, columns, values.
+#[derive(Debug, Clone, Default)]
+struct RowBlock {
+    counts: Vec<usize>,
+    cols: Vec<u32>,
+    vals: Vec<f64>,
+}
+
+/// A dense column marker and the entries of the row being built: one per
+/// thread of [`build_rows_into`] (all `NONE` between rows).
+#[derive(Debug, Default)]
+struct RowScratch {
+    marker: Vec<u32>,
+    acc: Vec<(u32, f64)>,
+}
+
+/// Storage of [`build_rows_into`], reused from call to call.
+#[derive(Debug, Default)]
+struct RowsWork {
+    blocks: Vec<RowBlock>,
+    /// One per rayon thread; a block locks that of the thread running it
+    /// (never contended: a row closure runs no parallel work).
+    scratch: Vec<std::sync::Mutex<RowScratch>>,
 }
 
 /// Builds a `nrows x ncols` matrix row by row in parallel blocks. `row(i,
 /// add)` calls `add(j, v)` for the entries of row `i` (duplicates summed);
 /// the columns of each row are sorted when `sort`, else in order of first
-/// appearance. Each task keeps a dense marker over the columns.
+/// appearance. Each thread keeps a dense marker over the columns.
 fn build_rows<F>(nrows: usize, ncols: usize, sort: bool, row: F) -> Sparse
 where
     F: Fn(usize, &mut dyn FnMut(u32, f64)) + Sync,
 {
-    let blocks: Vec<(Vec<usize>, Vec<u32>, Vec<f64>)> = (0..nrows.div_ceil(SETUP_BLOCK))
-        .into_par_iter()
-        .map_init(
-            || (vec![NONE; ncols], Vec::<(u32, f64)>::with_capacity(64)),
-            |(marker, acc), blk| {
-                let (s, e) = (blk * SETUP_BLOCK, ((blk + 1) * SETUP_BLOCK).min(nrows));
-                let mut counts = Vec::with_capacity(e - s);
-                let mut cols = Vec::with_capacity((e - s) * 16);
-                let mut vals = Vec::with_capacity((e - s) * 16);
-                for i in s..e {
-                    acc.clear();
-                    row(i, &mut |j, v| {
-                        let m = &mut marker[j as usize];
-                        if *m == NONE {
-                            *m = acc.len() as u32;
-                            acc.push((j, v));
-                        } else {
-                            acc[*m as usize].1 += v;
-                        }
-                    });
-                    for &(j, _) in acc.iter() {
-                        marker[j as usize] = NONE;
+    let mut out = Sparse::default();
+    build_rows_into(nrows, ncols, sort, row, &mut RowsWork::default(), &mut out);
+    out
+}
+
+/// As [`build_rows`], into `out`, with the storage of `work`.
+fn build_rows_into<F>(
+    nrows: usize,
+    ncols: usize,
+    sort: bool,
+    row: F,
+    work: &mut RowsWork,
+    out: &mut Sparse,
+) where
+    F: Fn(usize, &mut dyn FnMut(u32, f64)) + Sync,
+{
+    let threads = rayon::current_num_threads().max(1);
+    work.scratch.resize_with(threads, Default::default);
+    for m in work.scratch.iter_mut() {
+        let m = m.get_mut().unwrap_or_else(|e| e.into_inner());
+        m.marker.clear();
+        m.marker.resize(ncols, NONE);
+    }
+    let scratch = &work.scratch;
+    work.blocks
+        .resize_with(nrows.div_ceil(SETUP_BLOCK), RowBlock::default);
+    work.blocks
+        .par_iter_mut()
+        .enumerate()
+        .for_each(|(blk, block)| {
+            let t = rayon::current_thread_index().unwrap_or(0) % threads;
+            let mut guard = scratch[t].lock().unwrap_or_else(|e| e.into_inner());
+            let RowScratch { marker, acc } = &mut *guard;
+            let (s, e) = (blk * SETUP_BLOCK, ((blk + 1) * SETUP_BLOCK).min(nrows));
+            let RowBlock { counts, cols, vals } = block;
+            counts.clear();
+            cols.clear();
+            vals.clear();
+            for i in s..e {
+                acc.clear();
+                row(i, &mut |j, v| {
+                    let m = &mut marker[j as usize];
+                    if *m == NONE {
+                        *m = acc.len() as u32;
+                        acc.push((j, v));
+                    } else {
+                        acc[*m as usize].1 += v;
                     }
-                    if sort {
-                        acc.sort_unstable_by_key(|e| e.0);
-                    }
-                    counts.push(acc.len());
-                    cols.extend(acc.iter().map(|e| e.0));
-                    vals.extend(acc.iter().map(|e| e.1));
+                });
+                for &(j, _) in acc.iter() {
+                    marker[j as usize] = NONE;
                 }
-                (counts, cols, vals)
-            },
-        )
-        .collect();
-    concat_blocks(nrows, ncols, blocks)
+                if sort {
+                    acc.sort_unstable_by_key(|e| e.0);
+                }
+                counts.push(acc.len());
+                cols.extend(acc.iter().map(|e| e.0));
+                vals.extend(acc.iter().map(|e| e.1));
+            }
+        });
+    // Concatenate the blocks into CSR.
+    out.nrows = nrows;
+    out.ncols = ncols;
+    out.row_ptr.clear();
+    out.col_idx.clear();
+    out.values.clear();
+    out.row_ptr.push(0);
+    for b in &work.blocks {
+        for &c in &b.counts {
+            out.row_ptr.push(out.row_ptr[out.row_ptr.len() - 1] + c);
+        }
+        out.col_idx.extend_from_slice(&b.cols);
+        out.values.extend_from_slice(&b.vals);
+    }
+    debug_assert_eq!(out.row_ptr.len(), nrows + 1);
 }
 
 /// Sparse product `A B` (Gustavson, row by row).
@@ -407,9 +443,12 @@ fn spgemm(a: View<'_>, b: View<'_>, sort: bool) -> Sparse {
     })
 }
 
-/// `A^T` (counting sort; the rows of the result come out sorted).
-fn transpose(a: View<'_>) -> Sparse {
-    let mut row_ptr = vec![0usize; a.ncols + 1];
+/// `A^T` (counting sort; the rows of the result come out sorted), into `t`;
+/// `next` is scratch.
+fn transpose_into(a: View<'_>, t: &mut Sparse, next: &mut Vec<usize>) {
+    let row_ptr = &mut t.row_ptr;
+    row_ptr.clear();
+    row_ptr.resize(a.ncols + 1, 0);
     for &c in a.col_idx {
         row_ptr[c as usize + 1] += 1;
     }
@@ -417,9 +456,10 @@ fn transpose(a: View<'_>) -> Sparse {
         row_ptr[j + 1] += row_ptr[j];
     }
     let nnz = a.col_idx.len();
-    let mut col_idx = vec![0u32; nnz];
-    let mut values = vec![0.0; nnz];
-    let mut next = row_ptr.clone();
+    let (col_idx, values) = (&mut t.col_idx, &mut t.values);
+    col_idx.resize(nnz, 0);
+    values.resize(nnz, 0.0);
+    next.clone_from(row_ptr);
     for i in 0..a.nrows {
         let (cols, vals) = a.row(i);
         for (&c, &v) in cols.iter().zip(vals) {
@@ -429,18 +469,15 @@ fn transpose(a: View<'_>) -> Sparse {
             *p += 1;
         }
     }
-    Sparse {
-        nrows: a.ncols,
-        ncols: a.nrows,
-        row_ptr,
-        col_idx,
-        values,
-    }
+    t.nrows = a.ncols;
+    t.ncols = a.nrows;
 }
 
 /// Square [`CsrMatrix`] from a square [`Sparse`] with sorted rows, inserting
-/// an explicit zero where a diagonal entry is missing.
-fn into_square(s: Sparse) -> CsrMatrix {
+/// an explicit zero where a diagonal entry is missing, into `out` (which keeps
+/// its storage unless a diagonal entry is missing, a case Galerkin products of
+/// matrices with a positive diagonal do not produce).
+fn square_into(s: &Sparse, out: &mut CsrMatrix) {
     assert_eq!(s.nrows, s.ncols);
     let n = s.nrows;
     let has_diag = |i: usize| {
@@ -449,7 +486,14 @@ fn into_square(s: Sparse) -> CsrMatrix {
             .is_ok()
     };
     if (0..n).all(has_diag) {
-        return CsrMatrix::new(n, s.row_ptr, s.col_idx, s.values);
+        let mut row_ptr = std::mem::take(&mut out.row_ptr);
+        let mut col_idx = std::mem::take(&mut out.col_idx);
+        let mut values = std::mem::take(&mut out.values);
+        row_ptr.clone_from(&s.row_ptr);
+        col_idx.clone_from(&s.col_idx);
+        values.clone_from(&s.values);
+        *out = CsrMatrix::new(n, row_ptr, col_idx, values);
+        return;
     }
     let mut t = Vec::with_capacity(s.values.len() + n);
     for i in 0..n {
@@ -457,7 +501,7 @@ fn into_square(s: Sparse) -> CsrMatrix {
             t.push((i, s.col_idx[k] as usize, s.values[k]));
         }
     }
-    CsrMatrix::from_triplets(n, &t)
+    *out = CsrMatrix::from_triplets(n, &t);
 }
 
 // ---------------------------------------------------------------------------
@@ -469,6 +513,7 @@ fn into_square(s: Sparse) -> CsrMatrix {
 /// connection (one flag per stored entry, true for `|a_ij| >= theta
 /// sqrt(|a_ii a_jj|)`, `j != i`, `a_ij != 0`) and the rows without nonzero
 /// off-diagonal entries.
+#[cfg(test)]
 struct Analysis {
     m: Smoothable,
     diag: Vec<f64>,
@@ -476,43 +521,85 @@ struct Analysis {
     isolated: Vec<bool>,
 }
 
+/// The per-level arrays of an [`Analysis`] other than the smoother, reused
+/// from level to level and from set-up to set-up.
+#[derive(Debug, Default)]
+struct AnalysisWork {
+    diag: Vec<f64>,
+    inv_sqrt: Vec<f64>,
+    strong: Vec<bool>,
+    isolated: Vec<bool>,
+}
+
+#[cfg(test)]
 fn analyse(a: &CsrMatrix, theta: Option<f64>) -> Result<Analysis, LinalgError> {
+    let mut m = Smoothable::default();
+    let mut w = AnalysisWork::default();
+    analyse_into(a, theta, &mut m, &mut w)?;
+    Ok(Analysis {
+        m,
+        diag: w.diag,
+        strong: w.strong,
+        isolated: w.isolated,
+    })
+}
+
+/// The [`Analysis`] of `a`, into `m` (the smoother) and `w` (the rest).
+fn analyse_into(
+    a: &CsrMatrix,
+    theta: Option<f64>,
+    m: &mut Smoothable,
+    w: &mut AnalysisWork,
+) -> Result<(), LinalgError> {
     let n = a.n;
     // Gauss–Seidel divides by the diagonal: a missing, zero or non-finite
     // one is an error (the first such row is reported).
-    let diag_pos: Vec<Option<usize>> = (0..n)
+    const MISSING: usize = usize::MAX;
+    (0..n)
         .into_par_iter()
         .with_min_len(PAR_CHUNK)
         .map(|i| {
             a.find_diagonal(i)
                 .filter(|&k| a.values[k] != 0.0 && a.values[k].is_finite())
+                .unwrap_or(MISSING)
         })
-        .collect();
-    if let Some(row) = diag_pos.iter().position(|k| k.is_none()) {
+        .collect_into_vec(&mut m.diag_pos);
+    if let Some(row) = m.diag_pos.iter().position(|&k| k == MISSING) {
         return Err(LinalgError::ZeroPivot { row });
     }
-    let diag_pos: Vec<usize> = diag_pos.into_iter().flatten().collect();
-    let diag: Vec<f64> = diag_pos.iter().map(|&k| a.values[k]).collect();
-    let inv_sqrt: Vec<f64> = diag.iter().map(|&d| 1.0 / d.abs().sqrt()).collect();
+    let diag_pos = &m.diag_pos;
+    let AnalysisWork {
+        diag,
+        inv_sqrt,
+        strong,
+        isolated,
+    } = w;
+    diag.clear();
+    diag.extend(diag_pos.iter().map(|&k| a.values[k]));
+    inv_sqrt.clear();
+    inv_sqrt.extend(diag.iter().map(|&d| 1.0 / d.abs().sqrt()));
+    let inv_sqrt = &*inv_sqrt;
     let nnz = a.nnz();
-    let mut values = vec![0.0f32; nnz];
-    let mut strong = vec![false; if theta.is_some() { nnz } else { 0 }];
-    let mut isolated = vec![false; n];
-    // Disjoint per-block output slices, filled in parallel.
-    let nb = n.div_ceil(SETUP_BLOCK);
-    let mut parts = Vec::with_capacity(nb);
-    let (mut rv, mut rs, mut ri): (&mut [f32], &mut [bool], &mut [bool]) =
-        (&mut values, &mut strong, &mut isolated);
-    for b in 0..nb {
-        let (s, e) = (b * SETUP_BLOCK, ((b + 1) * SETUP_BLOCK).min(n));
-        let len = a.row_ptr[e] - a.row_ptr[s];
-        let (hv, tv) = std::mem::take(&mut rv).split_at_mut(len);
-        let (hs, ts) = std::mem::take(&mut rs).split_at_mut(if theta.is_some() { len } else { 0 });
-        let (hi, ti) = std::mem::take(&mut ri).split_at_mut(e - s);
-        parts.push((s, e, hv, hs, hi));
-        (rv, rs, ri) = (tv, ts, ti);
-    }
-    parts.into_par_iter().for_each(|(s, e, ov, os, oi)| {
+    let values = &mut m.a.values;
+    values.resize(nnz, 0.0);
+    strong.resize(if theta.is_some() { nnz } else { 0 }, false);
+    isolated.resize(n, false);
+    // Disjoint per-block output slices, filled in parallel: the rows are
+    // halved (on block boundaries) down to single blocks.
+    let whole = (0, n, &mut values[..], &mut strong[..], &mut isolated[..]);
+    rayon::iter::split(whole, |(s, e, ov, os, oi)| {
+        let blocks = (e - s).div_ceil(SETUP_BLOCK);
+        if blocks <= 1 {
+            return ((s, e, ov, os, oi), None);
+        }
+        let mid = s + blocks / 2 * SETUP_BLOCK;
+        let len = a.row_ptr[mid] - a.row_ptr[s];
+        let (hv, tv) = ov.split_at_mut(len);
+        let (hs, ts) = os.split_at_mut(if theta.is_some() { len } else { 0 });
+        let (hi, ti) = oi.split_at_mut(mid - s);
+        ((s, mid, hv, hs, hi), Some((mid, e, tv, ts, ti)))
+    })
+    .for_each(|(s, e, ov, os, oi)| {
         let (lo, hi) = (a.row_ptr[s], a.row_ptr[e]);
         for (o, &v) in ov.iter_mut().zip(&a.values[lo..hi]) {
             *o = v as f32;
@@ -535,28 +622,33 @@ fn analyse(a: &CsrMatrix, theta: Option<f64>) -> Result<Analysis, LinalgError> {
             }
         }
     });
-    let inv_diag = diag.iter().map(|&d| 1.0 / d).collect();
-    Ok(Analysis {
-        m: Smoothable {
-            a: Csr32 {
-                nrows: n,
-                row_ptr: a.row_ptr.clone(),
-                col_idx: a.col_idx.clone(),
-                values,
-            },
-            diag_pos,
-            inv_diag,
-        },
-        diag,
-        strong,
-        isolated,
-    })
+    m.inv_diag.clear();
+    m.inv_diag.extend(diag.iter().map(|&d| 1.0 / d));
+    m.a.nrows = n;
+    m.a.row_ptr.clone_from(&a.row_ptr);
+    m.a.col_idx.clone_from(&a.col_idx);
+    Ok(())
 }
 
 /// Greedy aggregation (Vaněk, Mandel & Brezina 1996) on the strength graph,
 /// in row order. Returns the aggregate of each row and the number of
 /// aggregates; `isolated` rows (no nonzero off-diagonal entry) get `NONE`.
+#[cfg(test)]
 fn aggregate(a: &CsrMatrix, strong: &[bool], isolated: &[bool]) -> (Vec<u32>, usize) {
+    let (mut agg, mut phase1) = (Vec::new(), Vec::new());
+    let nc = aggregate_into(a, strong, isolated, &mut agg, &mut phase1);
+    (agg, nc)
+}
+
+/// As `aggregate`, into `agg` (`phase1` is scratch); returns the number of
+/// aggregates.
+fn aggregate_into(
+    a: &CsrMatrix,
+    strong: &[bool],
+    isolated: &[bool],
+    agg: &mut Vec<u32>,
+    phase1: &mut Vec<u32>,
+) -> usize {
     let n = a.n;
     // Strong neighbours of i that take part in the coarse space.
     let strong_of = |i: usize| {
@@ -568,7 +660,8 @@ fn aggregate(a: &CsrMatrix, strong: &[bool], isolated: &[bool]) -> (Vec<u32>, us
             .map(|(&c, _)| c as usize)
     };
 
-    let mut agg = vec![NONE; n];
+    agg.clear();
+    agg.resize(n, NONE);
     let mut count = 0u32;
     // Phase 1: a free row whose strong neighbours are all free becomes the
     // root of an aggregate with them.
@@ -597,7 +690,7 @@ fn aggregate(a: &CsrMatrix, strong: &[bool], isolated: &[bool]) -> (Vec<u32>, us
     // Phase 2: a left-over row joins the phase-1 aggregate of the neighbour
     // it is most strongly coupled to (strong connections first, then any),
     // judged on the phase-1 assignment only so that aggregates do not creep.
-    let phase1 = agg.clone();
+    phase1.clone_from(agg);
     for i in 0..n {
         if agg[i] != NONE || isolated[i] {
             continue;
@@ -626,18 +719,16 @@ fn aggregate(a: &CsrMatrix, strong: &[bool], isolated: &[bool]) -> (Vec<u32>, us
         }
         count += 1;
     }
-    (agg, count as usize)
+    count as usize
 }
 
-/// Tentative prolongator: `P_iJ = 1` if row `i` is in aggregate `J`.
-fn tentative(agg: &[u32], nc: usize) -> Sparse {
-    let mut p = Sparse {
-        nrows: agg.len(),
-        ncols: nc,
-        row_ptr: Vec::with_capacity(agg.len() + 1),
-        col_idx: Vec::with_capacity(agg.len()),
-        values: Vec::with_capacity(agg.len()),
-    };
+/// Tentative prolongator: `P_iJ = 1` if row `i` is in aggregate `J`, into `p`.
+fn tentative_into(agg: &[u32], nc: usize, p: &mut Sparse) {
+    p.nrows = agg.len();
+    p.ncols = nc;
+    p.row_ptr.clear();
+    p.col_idx.clear();
+    p.values.clear();
     p.row_ptr.push(0);
     for &g in agg {
         if g != NONE {
@@ -646,7 +737,6 @@ fn tentative(agg: &[u32], nc: usize) -> Sparse {
         }
         p.row_ptr.push(p.col_idx.len());
     }
-    p
 }
 
 /// Smoothed prolongator `P = (I - omega D_F^{-1} A_F) P_t` with the filtered
@@ -712,8 +802,14 @@ fn smoothed(a: &CsrMatrix, diag: &[f64], strong: &[bool], agg: &[u32], nc: usize
 /// J)` sums `a_ij` over rows `i` of aggregate `I` and columns `j` of `J`.
 /// `members` is `P_t^T`. Reads the single-precision copy of `A` (the one the
 /// cycle uses, and fewer bytes to stream); sums in double precision.
-fn galerkin_plain(a: &Csr32, agg: &[u32], members: &Sparse) -> Sparse {
-    build_rows(members.nrows, members.nrows, true, |ci, add| {
+fn galerkin_plain_into(
+    a: &Csr32,
+    agg: &[u32],
+    members: &Sparse,
+    work: &mut RowsWork,
+    out: &mut Sparse,
+) {
+    let row = |ci: usize, add: &mut dyn FnMut(u32, f64)| {
         for &i in &members.col_idx[members.row_ptr[ci]..members.row_ptr[ci + 1]] {
             let (lo, hi) = (a.row_ptr[i as usize], a.row_ptr[i as usize + 1]);
             for (&c, &v) in a.col_idx[lo..hi].iter().zip(&a.values[lo..hi]) {
@@ -723,11 +819,13 @@ fn galerkin_plain(a: &Csr32, agg: &[u32], members: &Sparse) -> Sparse {
                 }
             }
         }
-    })
+    };
+    let nc = members.nrows;
+    build_rows_into(nc, nc, true, row, work, out);
 }
 
 /// Dense LU factorisation with partial pivoting of the coarsest matrix.
-#[derive(Clone)]
+#[derive(Clone, Default)]
 struct DenseLu {
     n: usize,
     /// Row-major factors: unit lower `L` below the diagonal, `U` on and above.
@@ -739,10 +837,19 @@ struct DenseLu {
 impl DenseLu {
     /// Fails with [`LinalgError::ZeroPivot`] when a pivot is below `n eps`
     /// times the largest entry (numerically singular).
-    fn new(a: &CsrMatrix) -> Result<Self, LinalgError> {
+    fn factor(&mut self, a: &CsrMatrix) -> Result<(), LinalgError> {
         let n = a.n;
-        let mut lu = a.to_dense();
-        let mut piv = vec![0; n];
+        self.n = n;
+        let (lu, piv) = (&mut self.lu, &mut self.piv);
+        lu.clear();
+        lu.resize(n * n, 0.0);
+        for i in 0..n {
+            for k in a.row_ptr[i]..a.row_ptr[i + 1] {
+                lu[i * n + a.col_idx[k] as usize] += a.values[k];
+            }
+        }
+        piv.clear();
+        piv.resize(n, 0);
         let scale = lu.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         for k in 0..n {
             let (mut p, mut best) = (k, lu[k * n + k].abs());
@@ -774,7 +881,7 @@ impl DenseLu {
                 }
             }
         }
-        Ok(DenseLu { n, lu, piv })
+        Ok(())
     }
 
     /// Solves in place: `x` holds the right-hand side on entry.
@@ -800,7 +907,7 @@ impl DenseLu {
 // The hierarchy and the cycle.
 
 /// A level matrix with what Gauss–Seidel needs.
-#[derive(Clone)]
+#[derive(Clone, Default)]
 struct Smoothable {
     a: Csr32,
     /// Position of `a_ii` in each row.
@@ -820,7 +927,7 @@ impl Smoothable {
 }
 
 /// One level above the coarsest.
-#[derive(Clone)]
+#[derive(Clone, Default)]
 struct Level {
     m: Smoothable,
     /// Prolongator, `n x n_coarse`.
@@ -867,6 +974,31 @@ pub struct Amg {
     coarsest: Coarsest,
     coarse_n: usize,
     opts: AmgOptions,
+    store: SetupStore,
+}
+
+/// Storage of the set-up kept for the next [`Amg::rebuild`]: a hierarchy of no
+/// larger levels is then rebuilt without allocating.
+#[derive(Default)]
+struct SetupStore {
+    /// Levels not in use (deepest first, so that `pop` hands out the finest).
+    spare: Vec<Level>,
+    /// The Galerkin matrix of each level below the finest (f64, the next
+    /// level's input).
+    coarse: Vec<CsrMatrix>,
+    /// Storage of the coarsest solvers not in use.
+    dense: DenseLu,
+    smooth: Smoothable,
+    /// The level being analysed.
+    stage: Smoothable,
+    analysis: AnalysisWork,
+    agg: Vec<u32>,
+    phase1: Vec<u32>,
+    p: Sparse,
+    r: Sparse,
+    product: Sparse,
+    next: Vec<usize>,
+    rows: RowsWork,
 }
 
 /// Sizes of an [`Amg`] hierarchy, for diagnostics and logs.
@@ -900,51 +1032,87 @@ impl Amg {
     /// for any matrix with a positive diagonal) or if the coarsest matrix is
     /// numerically singular (`row`: the pivot step of its dense LU).
     pub fn new(a: &CsrMatrix, opts: &AmgOptions) -> Result<Amg, LinalgError> {
-        let mut levels: Vec<Level> = Vec::new();
-        let mut cur: Cow<'_, CsrMatrix> = Cow::Borrowed(a);
-        let coarsest = loop {
-            let coarsen = cur.n > opts.max_coarse && levels.len() + 1 < opts.max_levels;
-            let an = analyse(&cur, coarsen.then_some(opts.strength_threshold))?;
-            let (agg, nc) = if coarsen {
-                aggregate(&cur, &an.strong, &an.isolated)
+        let mut amg = Amg {
+            levels: Vec::new(),
+            coarsest: Coarsest::Dense(DenseLu::default()),
+            coarse_n: 0,
+            opts: opts.clone(),
+            store: SetupStore::default(),
+        };
+        amg.rebuild(a)?;
+        Ok(amg)
+    }
+
+    /// Builds the hierarchy for `a` anew (same options), into the storage of
+    /// the previous one. Fails as [`Amg::new`]; the hierarchy is then unusable
+    /// until a rebuild succeeds.
+    pub fn rebuild(&mut self, a: &CsrMatrix) -> Result<(), LinalgError> {
+        let opts = &self.opts;
+        let st = &mut self.store;
+        while let Some(l) = self.levels.pop() {
+            st.spare.push(l);
+        }
+        match std::mem::replace(&mut self.coarsest, Coarsest::Dense(DenseLu::default())) {
+            Coarsest::Dense(lu) => st.dense = lu,
+            Coarsest::Smooth(m) => st.smooth = m,
+        }
+        self.coarse_n = 0;
+        let mut depth = 0;
+        loop {
+            let cur: &CsrMatrix = if depth == 0 { a } else { &st.coarse[depth - 1] };
+            let coarsen = cur.n > opts.max_coarse && depth + 1 < opts.max_levels;
+            let theta = coarsen.then_some(opts.strength_threshold);
+            analyse_into(cur, theta, &mut st.stage, &mut st.analysis)?;
+            let an = &st.analysis;
+            let nc = if coarsen {
+                aggregate_into(cur, &an.strong, &an.isolated, &mut st.agg, &mut st.phase1)
             } else {
-                (Vec::new(), 0)
+                0
             };
             // Stop at max_coarse rows, at max_levels, or when coarsening
             // makes no real progress (e.g. only identity rows are left).
             if !coarsen || nc == 0 || nc as f64 > 0.8 * cur.n as f64 {
-                break if cur.n <= opts.max_coarse {
-                    Coarsest::Dense(DenseLu::new(&cur)?)
+                self.coarse_n = cur.n;
+                self.coarsest = if cur.n <= opts.max_coarse {
+                    st.dense.factor(cur)?;
+                    Coarsest::Dense(std::mem::take(&mut st.dense))
                 } else {
-                    Coarsest::Smooth(an.m)
+                    std::mem::swap(&mut st.smooth, &mut st.stage);
+                    Coarsest::Smooth(std::mem::take(&mut st.smooth))
                 };
+                break;
             }
-            let p = match opts.prolongation {
-                AmgProlongation::Plain => tentative(&agg, nc),
-                AmgProlongation::Smoothed => smoothed(&cur, &an.diag, &an.strong, &agg, nc),
-            };
-            let r = transpose(p.view());
-            let coarse = match opts.prolongation {
-                AmgProlongation::Plain => galerkin_plain(&an.m.a, &agg, &r),
+            let agg = &st.agg;
+            match opts.prolongation {
+                AmgProlongation::Plain => tentative_into(agg, nc, &mut st.p),
+                // Smoothed aggregation (not the default) still allocates its
+                // prolongator and products.
                 AmgProlongation::Smoothed => {
-                    let ap = spgemm(view(&cur), p.view(), false);
-                    spgemm(r.view(), ap.view(), true)
+                    st.p = smoothed(cur, &an.diag, &an.strong, agg, nc);
                 }
-            };
-            levels.push(Level {
-                m: an.m,
-                p: Csr32::from_view(p.view()),
-                r: Csr32::from_view(r.view()),
-            });
-            cur = Cow::Owned(into_square(coarse));
-        };
-        let coarse_n = cur.n;
-        Ok(Amg {
-            levels,
-            coarsest,
-            coarse_n,
-            opts: opts.clone(),
-        })
+            }
+            transpose_into(st.p.view(), &mut st.r, &mut st.next);
+            match opts.prolongation {
+                AmgProlongation::Plain => {
+                    galerkin_plain_into(&st.stage.a, agg, &st.r, &mut st.rows, &mut st.product)
+                }
+                AmgProlongation::Smoothed => {
+                    let ap = spgemm(view(cur), st.p.view(), false);
+                    st.product = spgemm(st.r.view(), ap.view(), true);
+                }
+            }
+            let mut level = st.spare.pop().unwrap_or_default();
+            std::mem::swap(&mut level.m, &mut st.stage);
+            level.p.assign(st.p.view());
+            level.r.assign(st.r.view());
+            self.levels.push(level);
+            if st.coarse.len() <= depth {
+                st.coarse.push(CsrMatrix::default());
+            }
+            square_into(&st.product, &mut st.coarse[depth]);
+            depth += 1;
+        }
+        Ok(())
     }
 
     /// Dimension of the finest level (of the matrix given to [`Amg::new`]).

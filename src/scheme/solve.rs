@@ -61,7 +61,7 @@ pub struct PreconditionerSlot {
 impl PreconditionerSlot {
     /// Build the preconditioner of `system` for `a`: AMG pays off on the Poisson-like
     /// pressure matrix; the viscous matrix is diagonally dominant and converges in a
-    /// couple of ILU(0) iterations. ILU(0) and Jacobi refactor into their storage.
+    /// couple of ILU(0) iterations. Each kind rebuilds into the storage of the last one.
     pub fn rebuild(
         &mut self,
         a: &CsrMatrix,
@@ -73,6 +73,9 @@ impl PreconditionerSlot {
             message: e.to_string(),
         };
         match (pk, system, &mut self.built) {
+            (PrecondKind::Amg, System::Pressure, Some(Built::Amg(m))) => {
+                m.rebuild(a).map_err(err)?
+            }
             (PrecondKind::Amg, System::Pressure, slot) => {
                 *slot = Some(Built::Amg(
                     Amg::new(a, &AmgOptions::default()).map_err(err)?,
