@@ -88,7 +88,6 @@ impl Particles {
     }
 
     /// Append one particle; returns its index.
-    #[allow(clippy::too_many_arguments)]
     pub fn push(&mut self, kind: Kind, x: f64, y: f64, vol: f64, h: f64) -> usize {
         let i = self.x.len();
         self.x.push(x);

@@ -516,12 +516,11 @@ fn square_into(s: &Sparse, out: &mut CsrMatrix) {
 #[cfg(test)]
 struct Analysis {
     m: Smoothable,
-    diag: Vec<f64>,
     strong: Vec<bool>,
     isolated: Vec<bool>,
 }
 
-/// The per-level arrays of an [`Analysis`] other than the smoother, reused
+/// The per-level arrays of an analysis other than the smoother, reused
 /// from level to level and from set-up to set-up.
 #[derive(Debug, Default)]
 struct AnalysisWork {
@@ -538,13 +537,14 @@ fn analyse(a: &CsrMatrix, theta: Option<f64>) -> Result<Analysis, LinalgError> {
     analyse_into(a, theta, &mut m, &mut w)?;
     Ok(Analysis {
         m,
-        diag: w.diag,
         strong: w.strong,
         isolated: w.isolated,
     })
 }
 
-/// The [`Analysis`] of `a`, into `m` (the smoother) and `w` (the rest).
+/// What the set-up needs to know about the level matrix `a`, in one pass
+/// (see `Analysis`): the smoother into `m`, the diagonal, strength and
+/// isolated rows into `w`.
 fn analyse_into(
     a: &CsrMatrix,
     theta: Option<f64>,

@@ -49,7 +49,8 @@ impl Solve {
 enum Built {
     Jacobi(Jacobi),
     Ilu0(Ilu0),
-    Amg(Amg),
+    /// Boxed: the hierarchy keeps its set-up storage inline.
+    Amg(Box<Amg>),
 }
 
 /// The preconditioner of one system, kept between steps so that its storage is reused.
@@ -77,9 +78,8 @@ impl PreconditionerSlot {
                 m.rebuild(a).map_err(err)?
             }
             (PrecondKind::Amg, System::Pressure, slot) => {
-                *slot = Some(Built::Amg(
-                    Amg::new(a, &AmgOptions::default()).map_err(err)?,
-                ));
+                let m = Amg::new(a, &AmgOptions::default()).map_err(err)?;
+                *slot = Some(Built::Amg(Box::new(m)));
             }
             (PrecondKind::Amg | PrecondKind::Ilu0, _, Some(Built::Ilu0(f))) => {
                 f.refactor(a).map_err(err)?
@@ -93,7 +93,7 @@ impl PreconditionerSlot {
         Ok(match self.built.as_ref().expect("built above") {
             Built::Jacobi(j) => j,
             Built::Ilu0(f) => f,
-            Built::Amg(m) => m,
+            Built::Amg(m) => m.as_ref(),
         })
     }
 }
