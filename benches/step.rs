@@ -120,7 +120,7 @@ fn benches(c: &mut Criterion) {
             });
             g.finish();
             // Keep the simulation's own lists consistent with the (re)ordered particles.
-            sim.refresh_neighbours(true);
+            sim.refresh_neighbours(isph::scheme::Order::Reorder);
             sim.detect_free_surface();
         }
 

@@ -283,6 +283,26 @@ mod tests {
     use crate::particles::Kind;
     use proptest::prelude::*;
 
+    /// A grid rebuilt in used storage (more points and cells, then fewer) equals a
+    /// freshly built one.
+    #[test]
+    fn rebuild_in_used_storage_equals_build() {
+        let period = Periodicity::none();
+        let pts = |n: usize, scale: f64| -> (Vec<f64>, Vec<f64>) {
+            let x = (0..n).map(|k| (k * 7 % 13) as f64 * scale).collect();
+            let y = (0..n).map(|k| (k * 5 % 11) as f64 * scale).collect();
+            (x, y)
+        };
+        let mut g = CellGrid::default();
+        for (n, scale) in [(300, 0.5), (40, 0.2), (300, 0.5)] {
+            let (x, y) = pts(n, scale);
+            g.rebuild(&x, &y, 1.0, &period);
+            let f = CellGrid::build(&x, &y, 1.0, &period);
+            assert_eq!((g.nx, g.ny, g.x0, g.y0), (f.nx, f.ny, f.x0, f.y0));
+            assert_eq!((&g.cell_start, &g.order), (&f.cell_start, &f.order));
+        }
+    }
+
     fn brute(p: &Particles, period: &Periodicity, i: usize) -> Vec<u32> {
         let mut v: Vec<u32> = (0..p.len())
             .filter(|&j| {

@@ -224,6 +224,34 @@ impl Periodicity {
 mod tests {
     use super::*;
 
+    /// Reordering through a used scratch gives the same store as a fresh reorder: the
+    /// buffers swapped in carry nothing over (sizes 7, then 5, then 7 again).
+    #[test]
+    fn reorder_with_reused_scratch_equals_reorder() {
+        let make = |n: usize| {
+            let mut p = Particles::default();
+            for k in 0..n {
+                p.push(Kind::Fluid, k as f64, 2.0 * k as f64, 1.0 + k as f64, 0.5);
+                p.u[k] = -(k as f64);
+            }
+            p.kind[1] = Kind::WallDummy;
+            p.link[1] = 0;
+            p
+        };
+        let mut scratch = ReorderScratch::default();
+        for (n, order) in [
+            (7, vec![6, 0, 5, 1, 4, 2, 3]),
+            (5, vec![4, 2, 0, 1, 3]),
+            (7, vec![1, 0, 3, 2, 5, 4, 6]),
+        ] {
+            let (mut a, mut b) = (make(n), make(n));
+            a.reorder(&order);
+            b.reorder_with(&order, &mut scratch);
+            assert_eq!((a.x, a.y, a.u, a.vol), (b.x, b.y, b.u, b.vol));
+            assert_eq!((a.kind, a.link, a.id), (b.kind, b.link, b.id));
+        }
+    }
+
     /// Reordering permutes every array together and remaps links to the new indices.
     #[test]
     fn reorder_keeps_links_pointing_at_the_same_particle() {

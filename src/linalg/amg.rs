@@ -319,6 +319,14 @@ impl Csr32 {
     }
 }
 
+/// Order of the columns within each row built by [`build_rows`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Columns {
+    Sorted,
+    /// In order of first appearance.
+    FirstSeen,
+}
+
 /// One block of rows of [`build_rows_into`]: row lengths, columns, values.
 #[derive(Debug, Clone, Default)]
 struct RowBlock {
@@ -346,9 +354,9 @@ struct RowsWork {
 
 /// Builds a `nrows x ncols` matrix row by row in parallel blocks. `row(i,
 /// add)` calls `add(j, v)` for the entries of row `i` (duplicates summed);
-/// the columns of each row are sorted when `sort`, else in order of first
-/// appearance. Each thread keeps a dense marker over the columns.
-fn build_rows<F>(nrows: usize, ncols: usize, sort: bool, row: F) -> Sparse
+/// the columns of each row are ordered as `sort` says. Each thread keeps a
+/// dense marker over the columns.
+fn build_rows<F>(nrows: usize, ncols: usize, sort: Columns, row: F) -> Sparse
 where
     F: Fn(usize, &mut dyn FnMut(u32, f64)) + Sync,
 {
@@ -361,7 +369,7 @@ where
 fn build_rows_into<F>(
     nrows: usize,
     ncols: usize,
-    sort: bool,
+    sort: Columns,
     row: F,
     work: &mut RowsWork,
     out: &mut Sparse,
@@ -404,7 +412,7 @@ fn build_rows_into<F>(
                 for &(j, _) in acc.iter() {
                     marker[j as usize] = NONE;
                 }
-                if sort {
+                if sort == Columns::Sorted {
                     acc.sort_unstable_by_key(|e| e.0);
                 }
                 counts.push(acc.len());
@@ -430,7 +438,7 @@ fn build_rows_into<F>(
 }
 
 /// Sparse product `A B` (Gustavson, row by row).
-fn spgemm(a: View<'_>, b: View<'_>, sort: bool) -> Sparse {
+fn spgemm(a: View<'_>, b: View<'_>, sort: Columns) -> Sparse {
     assert_eq!(a.ncols, b.nrows, "spgemm: inner dimensions differ");
     build_rows(a.nrows, b.ncols, sort, |i, add| {
         let (ac, av) = a.row(i);
@@ -774,7 +782,7 @@ fn smoothed(a: &CsrMatrix, diag: &[f64], strong: &[bool], agg: &[u32], nc: usize
         .map(|(d, off)| 1.0 + off / d.abs())
         .fold(1.0f64, f64::max);
     let omega = 4.0 / (3.0 * rho);
-    build_rows(a.n, nc, false, |i, add| {
+    build_rows(a.n, nc, Columns::FirstSeen, |i, add| {
         if agg[i] != NONE {
             add(agg[i], 1.0);
         }
@@ -821,7 +829,7 @@ fn galerkin_plain_into(
         }
     };
     let nc = members.nrows;
-    build_rows_into(nc, nc, true, row, work, out);
+    build_rows_into(nc, nc, Columns::Sorted, row, work, out);
 }
 
 /// Dense LU factorisation with partial pivoting of the coarsest matrix.
@@ -1097,8 +1105,8 @@ impl Amg {
                     galerkin_plain_into(&st.stage.a, agg, &st.r, &mut st.rows, &mut st.product)
                 }
                 AmgProlongation::Smoothed => {
-                    let ap = spgemm(view(cur), st.p.view(), false);
-                    st.product = spgemm(st.r.view(), ap.view(), true);
+                    let ap = spgemm(view(cur), st.p.view(), Columns::FirstSeen);
+                    st.product = spgemm(st.r.view(), ap.view(), Columns::Sorted);
                 }
             }
             let mut level = st.spare.pop().unwrap_or_default();
@@ -1208,7 +1216,8 @@ impl Amg {
         } else {
             lev.m.sweep(b, x, tmp, Sweep::FORWARD_FROM_ZERO);
             for k in 1..pre {
-                lev.m.sweep(b, x, tmp, Sweep::alternating(k % 2 == 0));
+                lev.m
+                    .sweep(b, x, tmp, Sweep::alternating(Direction::Forward, k));
             }
             lev.m.a.residual(b, x, tmp);
             lev.r.mul(tmp, bc);
@@ -1232,7 +1241,8 @@ impl Amg {
         }
         // Post-smoothing (backward, forward, ... sweeps).
         for k in 0..self.opts.post_sweeps {
-            lev.m.sweep(b, x, tmp, Sweep::alternating(k % 2 == 1));
+            lev.m
+                .sweep(b, x, tmp, Sweep::alternating(Direction::Backward, k));
         }
     }
 }
@@ -1289,12 +1299,12 @@ impl Sweep {
         guess: Guess::Current,
     };
 
-    /// A sweep from the current iterate, forward when `forward`.
-    fn alternating(forward: bool) -> Sweep {
-        if forward {
-            Sweep::FORWARD
-        } else {
-            Sweep::BACKWARD
+    /// Sweep `k` (from 0) of a series from the current iterate that alternates
+    /// directions, starting with `first`.
+    fn alternating(first: Direction, k: usize) -> Sweep {
+        match (first, k % 2) {
+            (Direction::Forward, 0) | (Direction::Backward, 1) => Sweep::FORWARD,
+            _ => Sweep::BACKWARD,
         }
     }
 }
@@ -1418,6 +1428,27 @@ fn gather_dot_rev(c: &[u32], v: &[f32], x: &[f64], s: usize) -> f64 {
 
 #[cfg(test)]
 mod tests {
+    /// A hierarchy rebuilt into the storage of another (larger, then smaller,
+    /// then larger matrix) applies exactly as a freshly built one: nothing of
+    /// the old hierarchy leaks into the new (bitwise: same operations in the
+    /// same order), and a workspace sized for another hierarchy is resized.
+    #[test]
+    fn rebuild_in_used_storage_equals_a_fresh_build() {
+        let mut amg = Amg::new(&poisson_2d(70, 60), &AmgOptions::default()).unwrap();
+        let mut work = PreconditionerWorkspace::default();
+        for (nx, ny) in [(40, 30), (75, 64), (9, 9)] {
+            let a = poisson_2d(nx, ny);
+            amg.rebuild(&a).unwrap();
+            let fresh = Amg::new(&a, &AmgOptions::default()).unwrap();
+            let r = random_vec(a.n, 3);
+            let (mut z1, mut z2) = (vec![0.0; a.n], vec![0.0; a.n]);
+            amg.apply(&r, &mut z1, &mut work);
+            fresh.apply(&r, &mut z2, &mut PreconditionerWorkspace::default());
+            assert_eq!(z1, z2, "{nx} x {ny}");
+            assert_eq!(amg.info(), fresh.info());
+        }
+    }
+
     use super::super::test_util::*;
     use super::super::{bicgstab, BicgstabWorkspace, Ilu0, SolveStats, SolverOptions};
     use super::*;
@@ -1812,7 +1843,7 @@ pub(crate) mod sph {
                 p.y[i] += amp * dx * rng.range(-1.0, 1.0);
             }
         }
-        sim.refresh_neighbours(true);
+        sim.refresh_neighbours(crate::scheme::Order::Reorder);
         sim.detect_free_surface();
     }
 

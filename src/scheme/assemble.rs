@@ -89,6 +89,24 @@ where
 mod tests {
     use super::*;
 
+    /// Assembling into used storage (a larger matrix, then a smaller one) gives the
+    /// matrix a fresh assembly gives.
+    #[test]
+    fn assemble_into_used_storage_equals_assemble() {
+        let row = |n: usize| {
+            move |i: usize, e: &mut Vec<(u32, f64)>| {
+                e.push((((i + 3) % n) as u32, 1.0 + i as f64));
+                e.push((i as u32, 4.0));
+                e.push((((i + 3) % n) as u32, 0.25));
+            }
+        };
+        let (mut a, mut work) = (CsrMatrix::default(), Assembly::default());
+        for n in [5000, 300, 4100] {
+            assemble_into(n, row(n), &mut a, &mut work);
+            assert_eq!(a, assemble(n, row(n)), "n = {n}");
+        }
+    }
+
     /// Duplicates are summed, columns sorted, and the result equals the dense sum.
     #[test]
     fn duplicates_are_summed_and_sorted() {

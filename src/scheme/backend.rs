@@ -95,12 +95,12 @@ pub struct StepTotals {
 }
 
 impl StepTotals {
-    /// The contribution of one fluid particle.
-    pub fn of(vol: f64, u: f64, v: f64, on_surface: bool) -> StepTotals {
+    /// The contribution of fluid particle `i`.
+    pub fn of(p: &Particles, i: usize) -> StepTotals {
         StepTotals {
-            free_surface: on_surface as usize,
-            fluid_volume: vol,
-            max_speed: (u * u + v * v).sqrt(),
+            free_surface: p.is_free_surface(i) as usize,
+            fluid_volume: p.vol[i],
+            max_speed: (p.u[i] * p.u[i] + p.v[i] * p.v[i]).sqrt(),
         }
     }
 
@@ -164,4 +164,38 @@ pub trait Backend {
     ) -> Result<(), StepError>;
     /// The [`StepTotals`] reduction over the fluid particles.
     fn statistics(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) -> StepTotals;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::particles::Kind;
+
+    /// The reduction combined over two halves equals the serial fold (counts and
+    /// maxima exactly; the volume sum to rounding, 1e-15 relative, since a split
+    /// reassociates the additions), and the identity leaves a total unchanged.
+    #[test]
+    fn totals_combine_like_a_serial_fold() {
+        let mut p = Particles::default();
+        for k in 0..101 {
+            let i = p.push(Kind::Fluid, 0.0, 0.0, 1.0 + 0.01 * k as f64, 1.0);
+            p.u[i] = (k as f64 * 0.37).sin();
+            p.v[i] = (k as f64 * 0.11).cos();
+            p.colour[i] = if k % 7 == 0 { 0.0 } else { 1.0 };
+        }
+        let fold = |r: std::ops::Range<usize>| {
+            r.map(|i| StepTotals::of(&p, i))
+                .fold(StepTotals::default(), StepTotals::combine)
+        };
+        let serial = fold(0..101);
+        let split = fold(0..40).combine(fold(40..101));
+        assert_eq!(
+            serial.free_surface,
+            (0..101).filter(|&i| p.is_free_surface(i)).count()
+        );
+        assert_eq!(split.free_surface, serial.free_surface);
+        assert_eq!(split.max_speed, serial.max_speed);
+        assert!((split.fluid_volume - serial.fluid_volume).abs() <= 1e-15 * serial.fluid_volume);
+        assert_eq!(serial.combine(StepTotals::default()), serial);
+    }
 }

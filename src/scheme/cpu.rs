@@ -195,7 +195,7 @@ impl Backend for CpuBackend {
         let p = &*s.particles;
         (0..p.len())
             .filter(|&i| p.kind[i] == Kind::Fluid)
-            .map(|i| StepTotals::of(p.vol[i], p.u[i], p.v[i], p.is_free_surface(i)))
+            .map(|i| StepTotals::of(p, i))
             .fold(StepTotals::default(), StepTotals::combine)
     }
 }

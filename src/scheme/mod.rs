@@ -145,6 +145,15 @@ impl std::fmt::Display for StepError {
 
 impl std::error::Error for StepError {}
 
+/// Whether [`Simulation::refresh_neighbours`] reorders the particles.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Order {
+    /// Reorder in cell order (section 2.10), then search.
+    Reorder,
+    /// Keep the order.
+    Keep,
+}
+
 /// A running simulation: the particle store and everything derived from it.
 pub struct Simulation {
     pub case: Case,
@@ -185,7 +194,7 @@ impl Simulation {
     pub fn new(case: Case) -> Simulation {
         let particles = setup::build(&case);
         let mut sim = Simulation::from_state(case, particles, 0.0, 0, 0.0);
-        sim.refresh_neighbours(true);
+        sim.refresh_neighbours(Order::Reorder);
         sim.detect_free_surface();
         sim.initial_dt = sim.time_step();
         sim
@@ -245,15 +254,16 @@ impl Simulation {
         (&mut self.backend, state, ctx)
     }
 
-    /// Neighbour search at the current positions (reordering in cell order when
-    /// `reorder`), then the correction matrices.
-    pub fn refresh_neighbours(&mut self, reorder: bool) {
+    /// Neighbour search at the current positions (reordering the particles in cell
+    /// order first with [`Order::Reorder`]), then the correction matrices.
+    pub fn refresh_neighbours(&mut self, order: Order) {
         let (b, mut s, ctx) = self.parts(0.0);
-        if reorder {
-            b.reorder(&mut s, &ctx);
-            cpu::lists_and_correction(&mut s, &ctx);
-        } else {
-            b.neighbours(&mut s, &ctx);
+        match order {
+            Order::Reorder => {
+                b.reorder(&mut s, &ctx);
+                cpu::lists_and_correction(&mut s, &ctx);
+            }
+            Order::Keep => b.neighbours(&mut s, &ctx),
         }
     }
 
