@@ -1,9 +1,11 @@
 #!/usr/bin/env python3
 """Output equivalence of two builds of isph (issue 9: a restructure must not change results).
 
-    scripts/equivalence.py make    BASE [--bin PATH]   run the cases, store outputs in BASE
-    scripts/equivalence.py check   BASE [--bin PATH]   run the cases again, compare with BASE
-    scripts/equivalence.py compare BASE OTHER          compare two stored output trees
+    scripts/equivalence.py make     BASE [--bin PATH]  run the cases, store outputs in BASE
+    scripts/equivalence.py baseline COMMIT BASE        build COMMIT in a git worktree, run
+                                                       the cases with it into BASE
+    scripts/equivalence.py check    BASE [--bin PATH]  run the cases again, compare with BASE
+    scripts/equivalence.py compare  BASE OTHER         compare two stored output trees
 
 The cases are shortened copies of cases/demo.toml, the four cases in cases/verification/
 and a small Re = 40 cylinder (from validation/cylinder-re40.toml), run one after another
@@ -16,8 +18,12 @@ differ between the two runs). Compared:
     (so a change of number formatting alone passes, any change of value fails).
 timings.csv is wall-clock only and is not compared.
 
-To build BASE from a commit: `git worktree add /tmp/isph-base <commit>`, then
-`cargo build --release` there and `make BASE --bin /tmp/isph-base/target/release/isph`.
+The case files are always those of this checkout, so both builds run the same inputs.
+`baseline` builds into target/equivalence-base (its own target directory, seeded with a
+copy of target/release so that only the isph crate recompiles) and removes the worktree
+afterwards. Typical use:
+
+    scripts/equivalence.py baseline main /tmp/base && scripts/equivalence.py check /tmp/base
 """
 import json
 import os
@@ -145,10 +151,33 @@ def compare(base, other):
     return bad
 
 
+def build_commit(commit):
+    """Build `commit` in a temporary git worktree; return the binary (in target/)."""
+    target = ROOT / "target" / "equivalence-base"
+    if not target.exists() and (ROOT / "target" / "release").exists():
+        # Seed with this checkout's build so that only the isph crate recompiles.
+        target.mkdir(parents=True)
+        subprocess.run(["cp", "-r", str(ROOT / "target" / "release"), str(target)], check=True)
+    tree = Path(tempfile.mkdtemp(prefix="isph-base-")) / "tree"
+    subprocess.run(["git", "worktree", "add", "--detach", str(tree), commit], cwd=ROOT, check=True)
+    try:
+        env = dict(os.environ, CARGO_TARGET_DIR=str(target))
+        subprocess.run(["cargo", "build", "--release", "--bin", "isph"], cwd=tree, env=env,
+                       check=True)
+    finally:
+        subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT, check=True)
+    return target / "release" / "isph"
+
+
 def main():
     args = sys.argv[1:]
-    if len(args) < 2 or args[0] not in ("make", "check", "compare"):
+    if len(args) < 2 or args[0] not in ("make", "baseline", "check", "compare"):
         sys.exit(__doc__)
+    if args[0] == "baseline":
+        if len(args) < 3:
+            sys.exit(__doc__)
+        run_cases(build_commit(args[1]), Path(args[2]))
+        return
     binary = ROOT / "target/release/isph"
     if "--bin" in args:
         binary = Path(args[args.index("--bin") + 1])

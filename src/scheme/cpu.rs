@@ -210,16 +210,10 @@ fn reorder(s: &mut State<'_>, ctx: &StepContext<'_>, scratch: &mut ReorderScratc
 }
 
 /// Neighbour lists at the current positions and the correction matrices (eqs. 3-5).
-pub fn neighbours_at_positions(s: &mut State<'_>, ctx: &StepContext<'_>) {
+fn neighbours_at_positions(s: &mut State<'_>, ctx: &StepContext<'_>) {
     let p = &*s.particles;
     s.grid
         .rebuild(&p.x, &p.y, neighbours::max_support(&p.h), ctx.period);
-    lists_and_correction(s, ctx);
-}
-
-/// Neighbour lists from the cell grid of the state, then the correction matrices.
-pub fn lists_and_correction(s: &mut State<'_>, ctx: &StepContext<'_>) {
-    let p = &*s.particles;
     neighbours::build_lists(p, s.grid, ctx.period, s.lists);
     operators::correction_matrices(&p.vol, s.lists, s.geo);
 }

@@ -175,7 +175,8 @@ pub struct Simulation {
     pub lanes: Vec<f64>,
     /// Particles moved between kinds by the open boundaries, since the start.
     pub transfers: open_boundary::Transfers,
-    backend: CpuBackend,
+    /// Steps the state; `advance` knows it only through the [`Backend`] trait.
+    backend: Box<dyn Backend + Send>,
 }
 
 /// Seconds since the last lap.
@@ -226,7 +227,7 @@ impl Simulation {
             open: open_boundary::OpenBoundaries::of(&case, params.h),
             lanes: setup::inlet_lanes(&case),
             transfers: Default::default(),
-            backend: CpuBackend::default(),
+            backend: Box::new(CpuBackend::default()),
             case,
         };
         let (b, mut s, _) = sim.parts(0.0);
@@ -235,7 +236,7 @@ impl Simulation {
     }
 
     /// The backend, the state it steps and the context of a step of length `dt`.
-    fn parts(&mut self, dt: f64) -> (&mut CpuBackend, State<'_>, StepContext<'_>) {
+    fn parts(&mut self, dt: f64) -> (&mut dyn Backend, State<'_>, StepContext<'_>) {
         let state = State {
             particles: &mut self.particles,
             lists: &mut self.lists,
@@ -251,7 +252,7 @@ impl Simulation {
             lanes: &self.lanes,
             dt,
         };
-        (&mut self.backend, state, ctx)
+        (self.backend.as_mut(), state, ctx)
     }
 
     /// Neighbour search at the current positions (reordering the particles in cell
@@ -259,9 +260,10 @@ impl Simulation {
     pub fn refresh_neighbours(&mut self, order: Order) {
         let (b, mut s, ctx) = self.parts(0.0);
         match order {
+            // After a reorder the grid at the same positions has the identity order.
             Order::Reorder => {
                 b.reorder(&mut s, &ctx);
-                cpu::lists_and_correction(&mut s, &ctx);
+                b.neighbours(&mut s, &ctx);
             }
             Order::Keep => b.neighbours(&mut s, &ctx),
         }
