@@ -5,14 +5,20 @@
 //! partial last line if it died inside that `write`; [`CsvLog::append`] drops such a partial
 //! line before continuing. Durability across power loss needs [`CsvLog::sync`].
 //!
+//! Rows are a slice of numbers ([`CsvLog::row`]) or a `Serialize` struct whose field names
+//! are the header ([`header_of`], [`CsvLog::record`]); the `csv` crate writes and reads them.
+//!
 //! Number format: shortest round-trip representations only, so `str::parse::<f64>` (and
 //! numpy / pandas) read back the exact value. Integer-valued values below 1e15 in magnitude
 //! print as integers (`12`, `-3`, `0`), other values with 1e-4 <= |v| < 1e15 in plain decimal
 //! (Rust `{}`: `0.1`, `-2.75`), and the rest in exponent form (Rust `{:e}`: `1.2e-7`, `5e300`,
-//! `NaN`, `inf`, `-inf`).
+//! `NaN`, `inf`, `-inf`). The `csv` crate would write f64 fields its own way (`1.0`,
+//! `0.00001`), so struct fields of type f64 take `#[serde(serialize_with = "real")]`
+//! ([`real`]) to keep this format, and with it the logs of earlier runs, byte for byte.
 
 use super::atomic::write_atomic;
-use std::fmt::Write as _;
+use serde::{Serialize, Serializer};
+use std::fmt::{self, Write as _};
 use std::fs::{File, OpenOptions};
 use std::io::{self, BufRead, BufReader, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
@@ -20,11 +26,12 @@ use std::path::{Path, PathBuf};
 /// An open CSV time series: a fixed header, then one row of numbers per [`row`](Self::row).
 #[derive(Debug)]
 pub struct CsvLog {
-    file: File,
+    /// Writes each row into its buffer; [`CsvLog::end_row`] hands it to the file at once.
+    wtr: ::csv::Writer<File>,
     path: PathBuf,
     columns: usize,
-    /// Reused row buffer.
-    line: String,
+    /// Reused cell buffer.
+    cell: String,
 }
 
 fn invalid_input(msg: String) -> io::Error {
@@ -35,12 +42,20 @@ fn invalid_data(msg: String) -> io::Error {
     io::Error::new(io::ErrorKind::InvalidData, msg)
 }
 
+fn csv_error(e: ::csv::Error) -> io::Error {
+    match e.into_kind() {
+        ::csv::ErrorKind::Io(e) => e,
+        other => invalid_data(format!("CsvLog: {other:?}")),
+    }
+}
+
 /// Check the column names and join them into the header line (without newline).
-fn header_line(header: &[&str]) -> io::Result<String> {
+fn header_line<S: AsRef<str>>(header: &[S]) -> io::Result<String> {
     if header.is_empty() {
         return Err(invalid_input("CsvLog: header has no columns".into()));
     }
-    for name in header {
+    let header: Vec<&str> = header.iter().map(AsRef::as_ref).collect();
+    for name in &header {
         if name.is_empty() || name.contains([',', '"', '\n', '\r']) {
             return Err(invalid_input(format!(
                 "CsvLog: column name {name:?} is empty or contains ',', '\"' or a line break"
@@ -50,16 +65,42 @@ fn header_line(header: &[&str]) -> io::Result<String> {
     Ok(header.join(","))
 }
 
-/// Append `v` to `out` in the module's number format.
-fn push_value(out: &mut String, v: f64) {
-    // `write!` into a String cannot fail.
-    let a = v.abs();
-    if a < 1e15 && (v.fract() == 0.0 || a >= 1e-4) {
-        // Integers, and moderate magnitudes: plain decimal (NaN fails both comparisons).
-        let _ = write!(out, "{v}");
-    } else {
-        let _ = write!(out, "{v:e}");
+/// An f64 in the module's number format (its `Display`).
+struct Real(f64);
+
+impl fmt::Display for Real {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let v = self.0;
+        let a = v.abs();
+        if a < 1e15 && (v.fract() == 0.0 || a >= 1e-4) {
+            // Integers, and moderate magnitudes: plain decimal (NaN fails both comparisons).
+            write!(f, "{v}")
+        } else {
+            write!(f, "{v:e}")
+        }
     }
+}
+
+/// Serialize an f64 field in the module's number format:
+/// `#[serde(serialize_with = "crate::io::csv::real")]` on the fields of a row struct.
+pub fn real<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+    s.collect_str(&Real(*v))
+}
+
+/// The column names of the row struct `T`: its field names, in order (as the `csv` crate
+/// writes them for a header). `T::default()` stands in for a row.
+///
+/// Errors: `InvalidInput` when `T` does not serialize as a flat record of named fields.
+pub fn header_of<T: Serialize + Default>() -> io::Result<Vec<String>> {
+    let mut wtr = ::csv::Writer::from_writer(Vec::new());
+    wtr.serialize(T::default())
+        .map_err(|e| invalid_input(format!("CsvLog: no header from the row type: {e}")))?;
+    let bytes = wtr
+        .into_inner()
+        .map_err(|e| invalid_input(format!("CsvLog: {e}")))?;
+    let mut rdr = ::csv::Reader::from_reader(bytes.as_slice());
+    let header = rdr.headers().map_err(csv_error)?;
+    Ok(header.iter().map(String::from).collect())
 }
 
 /// Read the first line of `file` (from the start) without its line ending; also says whether
@@ -115,7 +156,7 @@ impl CsvLog {
     ///
     /// Errors: `InvalidInput` for an empty header or a column name that is empty or contains
     /// `,`, `"` or a line break; otherwise filesystem errors.
-    pub fn create(path: &Path, header: &[&str]) -> io::Result<Self> {
+    pub fn create<S: AsRef<str>>(path: &Path, header: &[S]) -> io::Result<Self> {
         let line = header_line(header)?;
         let mut file = OpenOptions::new()
             .create(true)
@@ -135,7 +176,7 @@ impl CsvLog {
     /// Errors: `NotFound` if the file does not exist, `InvalidData` if its header differs (the
     /// file is then left unchanged), `InvalidInput` for a bad `header` as in
     /// [`create`](Self::create).
-    pub fn append(path: &Path, header: &[&str]) -> io::Result<Self> {
+    pub fn append<S: AsRef<str>>(path: &Path, header: &[S]) -> io::Result<Self> {
         let want = header_line(header)?;
         let mut file = OpenOptions::new().read(true).write(true).open(path)?;
         let (first, complete) = read_first_line(&mut file)?;
@@ -158,7 +199,7 @@ impl CsvLog {
     }
 
     /// [`append`](Self::append) if `path` exists, otherwise [`create`](Self::create).
-    pub fn open_or_create(path: &Path, header: &[&str]) -> io::Result<Self> {
+    pub fn open_or_create<S: AsRef<str>>(path: &Path, header: &[S]) -> io::Result<Self> {
         match Self::append(path, header) {
             Err(e) if e.kind() == io::ErrorKind::NotFound => Self::create(path, header),
             other => other,
@@ -171,9 +212,9 @@ impl CsvLog {
     ///
     /// Errors: as [`append`](Self::append); `InvalidInput` if `time_column` is out of range;
     /// `InvalidData` if a complete row does not have one parseable number per column.
-    pub fn append_up_to(
+    pub fn append_up_to<S: AsRef<str>>(
         path: &Path,
-        header: &[&str],
+        header: &[S],
         time_column: usize,
         t_max: f64,
     ) -> io::Result<Self> {
@@ -186,13 +227,17 @@ impl CsvLog {
         // Validates the header and removes a partial last line.
         drop(Self::append(path, header)?);
         let text = std::fs::read_to_string(path)?;
-        let mut lines = text.lines();
+        let mut rdr = ::csv::ReaderBuilder::new()
+            .flexible(true)
+            .trim(::csv::Trim::All)
+            .from_reader(text.as_bytes());
+        let start = rdr.position().byte() as usize;
+        // The header line (checked by `append`), then the rows kept, each as it was written.
         let mut kept = String::with_capacity(text.len());
-        kept.push_str(lines.next().unwrap_or_default());
-        kept.push('\n');
+        kept.push_str(&text[..start]);
         let mut dropped = false;
-        for (k, line) in lines.enumerate() {
-            let cells: Vec<&str> = line.split(',').collect();
+        let mut record = ::csv::StringRecord::new();
+        for k in 0.. {
             let bad = || {
                 invalid_data(format!(
                     "CsvLog: {} row {} is malformed",
@@ -200,13 +245,17 @@ impl CsvLog {
                     k + 1
                 ))
             };
-            if cells.len() != header.len() {
+            let begin = rdr.position().byte() as usize;
+            if !rdr.read_record(&mut record).map_err(|_| bad())? {
+                break;
+            }
+            let end = rdr.position().byte() as usize;
+            if record.len() != header.len() {
                 return Err(bad());
             }
-            let t: f64 = cells[time_column].trim().parse().map_err(|_| bad())?;
+            let t: f64 = record[time_column].parse().map_err(|_| bad())?;
             if t <= t_max {
-                kept.push_str(line);
-                kept.push('\n');
+                kept.push_str(&text[begin..end]);
             } else {
                 dropped = true;
             }
@@ -219,41 +268,78 @@ impl CsvLog {
 
     fn open_append(path: &Path, columns: usize) -> io::Result<Self> {
         let file = OpenOptions::new().append(true).open(path)?;
+        let wtr = ::csv::WriterBuilder::new()
+            .has_headers(false)
+            .flexible(true)
+            .from_writer(file);
         Ok(Self {
-            file,
+            wtr,
             path: path.to_path_buf(),
             columns,
-            line: String::new(),
+            cell: String::new(),
         })
     }
 
-    /// Write one row. It reaches the OS (one `write` call) before this returns.
+    /// Write one row of numbers. It reaches the OS (one `write` call) before this returns.
     ///
     /// Errors: `InvalidInput` if `values.len()` differs from the number of header columns
     /// (nothing is written); otherwise filesystem errors.
     pub fn row(&mut self, values: &[f64]) -> io::Result<()> {
-        if values.len() != self.columns {
-            return Err(invalid_input(format!(
-                "CsvLog: row has {} values but {} has {} columns",
-                values.len(),
-                self.path.display(),
-                self.columns
-            )));
+        self.check_len(values.len())?;
+        for &v in values {
+            self.cell.clear();
+            // Writing into a String cannot fail.
+            let _ = write!(self.cell, "{}", Real(v));
+            self.wtr.write_field(&self.cell).map_err(csv_error)?;
         }
-        self.line.clear();
-        for (i, &v) in values.iter().enumerate() {
-            if i > 0 {
-                self.line.push(',');
-            }
-            push_value(&mut self.line, v);
+        self.wtr.write_record(None::<&[u8]>).map_err(csv_error)?;
+        self.end_row()
+    }
+
+    /// Write one row from a struct whose field names are the header ([`header_of`]; f64
+    /// fields through [`real`]). It reaches the OS (one `write` call) before this returns.
+    ///
+    /// Errors: `InvalidInput` if the row does not have one value per header column
+    /// (nothing is written); otherwise filesystem errors.
+    pub fn record<T: Serialize>(&mut self, row: &T) -> io::Result<()> {
+        // Serialized into a record first, to count its fields before anything is written.
+        let mut cells = ::csv::WriterBuilder::new()
+            .has_headers(false)
+            .from_writer(Vec::new());
+        cells.serialize(row).map_err(csv_error)?;
+        let line = cells
+            .into_inner()
+            .map_err(|e| invalid_input(format!("CsvLog: {e}")))?;
+        let mut rdr = ::csv::ReaderBuilder::new()
+            .has_headers(false)
+            .from_reader(line.as_slice());
+        let mut record = ::csv::ByteRecord::new();
+        rdr.read_byte_record(&mut record).map_err(csv_error)?;
+        self.check_len(record.len())?;
+        self.wtr.write_byte_record(&record).map_err(csv_error)?;
+        self.end_row()
+    }
+
+    fn check_len(&self, n: usize) -> io::Result<()> {
+        if n == self.columns {
+            return Ok(());
         }
-        self.line.push('\n');
-        self.file.write_all(self.line.as_bytes())
+        Err(invalid_input(format!(
+            "CsvLog: row has {n} values but {} has {} columns",
+            self.path.display(),
+            self.columns
+        )))
+    }
+
+    /// Hand the row in the writer's buffer to the file (one `write`: a row is far below
+    /// the buffer's 8 KiB).
+    fn end_row(&mut self) -> io::Result<()> {
+        self.wtr.flush()
     }
 
     /// fsync the file, making all rows written so far durable across power loss.
     pub fn sync(&self) -> io::Result<()> {
-        self.file.sync_data()
+        self.wtr.get_ref().sync_data()
     }
 
     /// The file being written.
@@ -275,12 +361,50 @@ mod tests {
 
     /// Parse a CSV written by CsvLog into header and numeric rows.
     fn parse(text: &str) -> (Vec<String>, Vec<Vec<f64>>) {
-        let mut lines = text.lines();
-        let header = lines.next().unwrap().split(',').map(String::from).collect();
-        let rows = lines
-            .map(|l| l.split(',').map(|c| c.parse::<f64>().unwrap()).collect())
+        let mut rdr = ::csv::Reader::from_reader(text.as_bytes());
+        let header = rdr.headers().unwrap().iter().map(String::from).collect();
+        let rows = rdr
+            .records()
+            .map(|r| r.unwrap().iter().map(|c| c.parse().unwrap()).collect())
             .collect();
         (header, rows)
+    }
+
+    #[derive(Serialize, Default)]
+    struct Sample {
+        step: usize,
+        #[serde(serialize_with = "real")]
+        t: f64,
+        #[serde(serialize_with = "real")]
+        cd: f64,
+    }
+
+    /// Checks: a row struct gives its field names as the header and writes its fields in
+    /// the module's number format (f64 through `real`: `2`, not `2.0`; `1e-5`, not
+    /// `0.00001`), like `row` does; a struct with another number of fields is refused.
+    #[test]
+    fn struct_rows_match_number_rows() {
+        let dir = test_dir("csv-struct");
+        let header = header_of::<Sample>().unwrap();
+        assert_eq!(header, ["step", "t", "cd"]);
+        let (a, b) = (dir.join("a.csv"), dir.join("b.csv"));
+        let mut rows = CsvLog::create(&a, &header).unwrap();
+        let mut nums = CsvLog::create(&b, &header).unwrap();
+        for (step, t, cd) in [(1, 2.0, 1e-5), (2, 0.25, f64::NAN), (3, 1e20, -0.0)] {
+            rows.record(&Sample { step, t, cd }).unwrap();
+            nums.row(&[step as f64, t, cd]).unwrap();
+        }
+        let text = fs::read_to_string(&a).unwrap();
+        assert_eq!(text, fs::read_to_string(&b).unwrap());
+        assert_eq!(text, "step,t,cd\n1,2,1e-5\n2,0.25,NaN\n3,1e20,-0\n");
+        let mut short = CsvLog::create(&dir.join("c.csv"), &["step", "t", "cd", "cl"]).unwrap();
+        let err = short.record(&Sample::default()).unwrap_err();
+        assert_eq!(err.kind(), io::ErrorKind::InvalidInput);
+        assert_eq!(
+            fs::read_to_string(dir.join("c.csv")).unwrap(),
+            "step,t,cd,cl\n"
+        );
+        fs::remove_dir_all(&dir).unwrap();
     }
 
     /// Checks: `create` writes the header, every row is on disk right after `row` returns

@@ -7,7 +7,7 @@
 //! * [`csv`] — [`CsvLog`], an append-only CSV time series with a fixed header, one `write` per
 //!   row.
 //!
-//! Only `std` plus `serde`/`serde_json` are used (the base64 encoder is hand-written in [`vtk`]).
+//! Crates: `serde`/`serde_json` (JSON), `base64` (frames), `csv` (the CSV logs).
 
 pub mod atomic;
 pub mod csv;
@@ -16,7 +16,7 @@ pub mod vtk;
 
 pub use atomic::{remove_stale_temp_files, write_atomic, write_json_atomic};
 pub use csv::CsvLog;
-pub use vtk::{base64_encode, render_vtu, write_vtu, PointData, PvdWriter};
+pub use vtk::{render_vtu, write_vtu, PointData, PvdWriter};
 
 /// A fresh, empty, uniquely named directory under the system temp dir for one test.
 #[cfg(test)]

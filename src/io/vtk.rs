@@ -9,13 +9,13 @@
 //! followed by the raw data are base64-encoded *as one stream* (the layout VTK's own writer uses
 //! for uncompressed inline binary data). No compression.
 //!
-//! There is no base64 crate among this crate's dependencies, so a small standard-alphabet
-//! (RFC 4648, with `=` padding) encoder is written here: [`base64_encode`].
+//! The base64 is the standard alphabet with `=` padding (RFC 4648), from the `base64` crate.
 //!
 //! All files are written with [`write_atomic`], so ParaView (or a restart) never sees a
 //! half-written frame or collection.
 
 use super::atomic::write_atomic;
+use base64::engine::{general_purpose::STANDARD as BASE64, Engine as _};
 use std::io;
 use std::path::{Path, PathBuf};
 
@@ -42,39 +42,6 @@ impl PointData<'_> {
 
 /// VTK cell type id of a single-point cell.
 const VTK_VERTEX: u8 = 1;
-
-const BASE64_ALPHABET: &[u8; 64] =
-    b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-
-/// Append the standard base64 (RFC 4648, `=` padded) encoding of `bytes` to `out`.
-fn base64_encode_into(bytes: &[u8], out: &mut Vec<u8>) {
-    out.reserve(bytes.len().div_ceil(3) * 4);
-    let sym = |v: u32| BASE64_ALPHABET[(v & 0x3f) as usize];
-    let mut chunks = bytes.chunks_exact(3);
-    for c in &mut chunks {
-        let v = (u32::from(c[0]) << 16) | (u32::from(c[1]) << 8) | u32::from(c[2]);
-        out.extend_from_slice(&[sym(v >> 18), sym(v >> 12), sym(v >> 6), sym(v)]);
-    }
-    match *chunks.remainder() {
-        [a] => {
-            let v = u32::from(a) << 16;
-            out.extend_from_slice(&[sym(v >> 18), sym(v >> 12), b'=', b'=']);
-        }
-        [a, b] => {
-            let v = (u32::from(a) << 16) | (u32::from(b) << 8);
-            out.extend_from_slice(&[sym(v >> 18), sym(v >> 12), sym(v >> 6), b'=']);
-        }
-        _ => {}
-    }
-}
-
-/// Standard base64 (RFC 4648 alphabet, `=` padding) of `bytes`.
-pub fn base64_encode(bytes: &[u8]) -> String {
-    let mut out = Vec::new();
-    base64_encode_into(bytes, &mut out);
-    // The alphabet is ASCII, so this cannot fail.
-    String::from_utf8(out).expect("base64 output is ASCII")
-}
 
 /// Escape a string for use inside a double-quoted XML attribute.
 fn xml_escape_attr(s: &str) -> String {
@@ -108,7 +75,7 @@ fn push_data_array(out: &mut Vec<u8>, attrs: &str, raw: &[u8]) {
     let mut block = Vec::with_capacity(8 + raw.len());
     block.extend_from_slice(&(raw.len() as u64).to_le_bytes());
     block.extend_from_slice(raw);
-    base64_encode_into(&block, out);
+    out.extend_from_slice(BASE64.encode(&block).as_bytes());
     out.extend_from_slice(b"\n        </DataArray>\n");
 }
 
@@ -517,34 +484,9 @@ mod tests {
 
     /// Strict decoder for padded standard base64 (ignores surrounding whitespace only).
     fn base64_decode(text: &str) -> Vec<u8> {
-        let t = text.trim().as_bytes();
-        assert_eq!(t.len() % 4, 0, "base64 length not a multiple of 4");
-        let val = |c: u8| -> u32 {
-            match c {
-                b'A'..=b'Z' => u32::from(c - b'A'),
-                b'a'..=b'z' => u32::from(c - b'a') + 26,
-                b'0'..=b'9' => u32::from(c - b'0') + 52,
-                b'+' => 62,
-                b'/' => 63,
-                _ => panic!("bad base64 byte {c:?}"),
-            }
-        };
-        let mut out = Vec::new();
-        for (k, q) in t.chunks(4).enumerate() {
-            let pad = q.iter().rev().take_while(|&&c| c == b'=').count();
-            assert!(
-                pad <= 2 && (pad == 0 || k == t.len() / 4 - 1),
-                "misplaced padding"
-            );
-            let mut v = 0u32;
-            for &c in &q[..4 - pad] {
-                v = (v << 6) | val(c);
-            }
-            v <<= 6 * pad as u32;
-            let bytes = [(v >> 16) as u8, (v >> 8) as u8, v as u8];
-            out.extend_from_slice(&bytes[..3 - pad]);
-        }
-        out
+        BASE64
+            .decode(text.trim())
+            .expect("valid padded standard base64")
     }
 
     /// Decode a binary DataArray: check the UInt64 byte-count header and return the payload.
@@ -588,27 +530,6 @@ mod tests {
     }
 
     // ---- tests ----
-
-    /// Checks the encoder against the RFC 4648 test vectors (all three padding cases).
-    #[test]
-    fn base64_rfc4648_vectors() {
-        let cases = [
-            ("", ""),
-            ("f", "Zg=="),
-            ("fo", "Zm8="),
-            ("foo", "Zm9v"),
-            ("foob", "Zm9vYg=="),
-            ("fooba", "Zm9vYmE="),
-            ("foobar", "Zm9vYmFy"),
-        ];
-        for (plain, enc) in cases {
-            assert_eq!(base64_encode(plain.as_bytes()), enc);
-            assert_eq!(base64_decode(enc), plain.as_bytes());
-        }
-        // All byte values round-trip through encoder + test decoder.
-        let all: Vec<u8> = (0..=255u8).collect();
-        assert_eq!(base64_decode(&base64_encode(&all)), all);
-    }
 
     /// Checks: the written .vtu is well-formed XML with the VTK UnstructuredGrid structure,
     /// NumberOfPoints/NumberOfCells are correct, and decoding the base64 gives the point
