@@ -96,12 +96,15 @@ const VALIDATE_EXAMPLES: &str = "Examples:
                                                 # a small domain (blockage 5%), a minute
   isph validate cylinder-steady --dx 0.2 --compare paper/cylinder-steady
                                                 # beside the dx = 0.1 study
-  isph validate cylinder-steady --report-only   # redraw report.md and figures from results.json
+  isph validate cylinder-steady --report-only   # redraw report.md and figures from results.json,
+                                                # with the --compare studies it records (run
+                                                # from the repository root)
 
 Studies:
   cylinder-steady   steady flow past a cylinder at Re = 34 and 40 (paper section 3.2):
                     Cd, wake length, separation angle, Cp(theta), u(y) at x = 2, against
-                    the literature bands and ../shared/reference/re40-reference.json";
+                    the literature bands and the finite-volume reference
+                    (validation/reference/, built in)";
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 enum Study {
@@ -122,13 +125,10 @@ struct ValidateArgs {
     /// Report directory [default: paper/<study>].
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
-    /// Reference data (the finite-volume Re = 40 solution).
-    #[arg(
-        long,
-        value_name = "FILE",
-        default_value = "../shared/reference/re40-reference.json"
-    )]
-    reference: PathBuf,
+    /// Finite-volume Re = 40 reference in the layout of re40-reference.json [default: the
+    /// copy built in, validation/reference/re40-reference.json].
+    #[arg(long, value_name = "FILE")]
+    reference: Option<PathBuf>,
     /// No progress lines.
     #[arg(short, long)]
     quiet: bool,
@@ -151,7 +151,8 @@ struct ValidateArgs {
     #[arg(long, value_name = "L")]
     downstream: Option<f64>,
     /// An earlier study's directory (with results.json) to tabulate beside this one, to
-    /// show how the numbers move with resolution or domain; repeatable.
+    /// show how the numbers move with resolution or domain; repeatable. Recorded in
+    /// results.json; with --report-only, replaces the studies recorded there.
     #[arg(long, value_name = "DIR")]
     compare: Vec<PathBuf>,
 }
@@ -251,9 +252,9 @@ fn validate(args: ValidateArgs) -> ExitCode {
         compare: args.compare.clone(),
     };
     let done = if args.report_only {
-        isph::validate::report_only(&out, &args.reference, &args.compare)
+        isph::validate::report_only(&out, args.reference.as_deref(), &args.compare)
     } else {
-        isph::validate::cylinder_steady(&opts, &args.reference)
+        isph::validate::cylinder_steady(&opts, args.reference.as_deref())
     };
     match done {
         Ok(results) => {

@@ -1,6 +1,8 @@
 //! `isph validate cylinder-steady`: steady flow past a cylinder at Re = 34 and 40 (paper
-//! section 3.2), compared with the literature and the finite-volume reference of
-//! ../shared/reference/re40-reference.json. Writes a Markdown report with figures.
+//! section 3.2), compared with the literature and the finite-volume reference
+//! (`validation/reference/re40-reference.json`, built into the binary; its README says where
+//! it comes from). Writes a Markdown report with figures, and `results.json`, from which
+//! `--report-only` redraws the same report.
 
 use crate::analysis;
 use crate::config::{parse_case, Case};
@@ -9,9 +11,13 @@ use crate::io::atomic::{write_atomic, write_json_atomic};
 use crate::neighbours::{self, CellGrid};
 use crate::particles::Kind;
 use crate::scheme::Simulation;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+
+/// The finite-volume reference, embedded so the command works from any directory and a
+/// fresh clone needs nothing beside it (source: validation/reference/README.md).
+pub const FV_REFERENCE: &str = include_str!("../validation/reference/re40-reference.json");
 
 /// Case files of the validation, embedded so the command works from any directory.
 pub const RE34: &str = include_str!("../validation/cylinder-re34.toml");
@@ -203,7 +209,7 @@ pub fn run_one(mut case: Case, opts: &Options) -> std::result::Result<Result, St
     })
 }
 
-/// Literature values for Re = 40 (validation-targets.md section 2).
+/// Literature values for Re = 40 (validation/reference/validation-targets.md section 2).
 pub struct Band {
     pub name: &'static str,
     pub lo: f64,
@@ -217,7 +223,7 @@ pub const RE40_BANDS: [Band; 3] = [
     Band { name: "separation angle (deg)", lo: 126.0, hi: 127.0, source: "Coutanceau & Bouard 1977 exp. (126.5); steady computations agree within a degree" },
 ];
 
-/// One solution of the finite-volume reference (../shared/reference/re40-reference.json).
+/// One solution of the finite-volume reference ([`FV_REFERENCE`]).
 #[derive(Debug, Clone, Default)]
 pub struct FvCase {
     /// Which solution, as the report cites it.
@@ -235,8 +241,8 @@ pub struct FvCase {
     pub u_profile_x2: Vec<(f64, f64)>,
 }
 
-/// The finite-volume reference, when present: the unbounded solution (blockage 0.25%)
-/// and, when the file has it, the confined one (slip walls at y = +-20, blockage 2.5%).
+/// The finite-volume reference: the unbounded solution (blockage 0.25%) and, when the file
+/// has it, the confined one (slip walls at y = +-20, blockage 2.5%).
 #[derive(Debug, Clone, Default)]
 pub struct FvReference {
     pub unbounded: FvCase,
@@ -254,51 +260,77 @@ impl FvReference {
     }
 }
 
-pub fn load_fv_reference(path: &Path) -> Option<FvReference> {
-    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()?;
+/// Parse a finite-volume reference in the layout of `re40-reference.json` (`name` for the
+/// messages). Every value the report uses must be there: a missing or malformed one is an
+/// error, not a row left out. `variant_domain20_fine_mesh` may be absent (then runs are
+/// compared with the unbounded solution, and the report says their blockage differs).
+pub fn parse_fv_reference(text: &str, name: &str) -> std::result::Result<FvReference, String> {
+    let v: serde_json::Value =
+        serde_json::from_str(text).map_err(|e| format!("{name} is not valid JSON: {e}"))?;
     let case = |v: &serde_json::Value,
+                key: &str,
                 source: &'static str,
                 blockage: f64,
                 domain_x: [f64; 2]|
-     -> Option<FvCase> {
-        let pairs = |key: &str| -> Vec<(f64, f64)> {
-            v[key]
+     -> std::result::Result<FvCase, String> {
+        let missing = |field: &str| format!("{name}: {key}{field} is missing or not a number");
+        let num = |field: &str| v[field].as_f64().ok_or_else(|| missing(field));
+        let pairs = |field: &str| -> std::result::Result<Vec<(f64, f64)>, String> {
+            let bad = || format!("{name}: {key}{field} is missing or not a list of [x, y] pairs");
+            let list = v[field]
                 .as_array()
-                .map(|a| {
-                    a.iter()
-                        .filter_map(|p| Some((p[0].as_f64()?, p[1].as_f64()?)))
-                        .collect()
-                })
-                .unwrap_or_default()
+                .filter(|a| !a.is_empty())
+                .ok_or_else(bad)?;
+            list.iter()
+                .map(|p| p[0].as_f64().zip(p[1].as_f64()).ok_or_else(bad))
+                .collect()
         };
-        Some(FvCase {
+        Ok(FvCase {
             source,
             blockage,
             domain_x,
-            cd: v["cd"].as_f64()?,
-            cd_p: v["cd_pressure"].as_f64().unwrap_or(f64::NAN),
-            cd_v: v["cd_viscous"].as_f64().unwrap_or(f64::NAN),
-            wake_length: v["wake_length_from_rear"].as_f64()?,
-            separation: v["separation_angle_from_front_deg"].as_f64()?,
-            cp_theta: pairs("cp_theta"),
-            u_profile_x2: pairs("u_profile_x2"),
+            cd: num("cd")?,
+            cd_p: num("cd_pressure")?,
+            cd_v: num("cd_viscous")?,
+            wake_length: num("wake_length_from_rear")?,
+            separation: num("separation_angle_from_front_deg")?,
+            cp_theta: pairs("cp_theta")?,
+            u_profile_x2: pairs("u_profile_x2")?,
         })
     };
-    Some(FvReference {
+    const CONFINED: &str = "variant_domain20_fine_mesh";
+    Ok(FvReference {
         // Blockages as the file's "about" and "domain" entries give them.
         unbounded: case(
             &v,
+            "",
             "re40-reference.json (OpenFOAM, blockage 0.25%)",
             0.0025,
             [-200.0, 300.0],
         )?,
-        confined: case(
-            &v["variant_domain20_fine_mesh"],
-            "re40-reference.json, variant_domain20_fine_mesh (OpenFOAM, x in [-20, 40], slip walls at y = +-20, blockage 2.5%)",
-            0.025,
-            [-20.0, 40.0],
-        ),
+        confined: match v.get(CONFINED) {
+            None => None,
+            Some(c) => Some(case(
+                c,
+                "variant_domain20_fine_mesh.",
+                "re40-reference.json, variant_domain20_fine_mesh (OpenFOAM, x in [-20, 40], slip walls at y = +-20, blockage 2.5%)",
+                0.025,
+                [-20.0, 40.0],
+            )?),
+        },
     })
+}
+
+/// The finite-volume reference: the one built in ([`FV_REFERENCE`]), or the file `path`.
+pub fn load_fv_reference(path: Option<&Path>) -> std::result::Result<FvReference, String> {
+    match path {
+        None => parse_fv_reference(FV_REFERENCE, "validation/reference/re40-reference.json"),
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| format!("cannot read the reference {}: {e}", path.display()))?;
+            parse_fv_reference(&text, &path.display().to_string())
+        }
+    }
 }
 
 fn fmt_opt(v: Option<f64>, digits: usize) -> String {
@@ -309,7 +341,7 @@ fn fmt_opt(v: Option<f64>, digits: usize) -> String {
 /// Markdown report of the results.
 pub fn report(
     results: &[Result],
-    fv: Option<&FvReference>,
+    fv: &FvReference,
     figures: &[(&str, &str)],
     others: &[(String, Vec<Result>)],
 ) -> String {
@@ -384,68 +416,66 @@ pub fn report(
                     b[2].source.into(),
                 ),
             ];
-            if let Some(fv) = fv {
-                let near = fv.nearest(r.blockage);
-                let pct = |ours: f64, refv: f64| format!("{:+.1}%", 100.0 * (ours / refv - 1.0));
-                let mut note = near.source.to_string();
-                if (r.blockage / near.blockage).ln().abs() > 0.1 {
-                    note.push_str(&format!(
-                        "; the run's blockage is {:.1}%: Cd grows roughly like the blockage, about 1.59 at 5% (validation-targets.md)",
-                        100.0 * r.blockage
-                    ));
-                }
-                if r.domain_x != near.domain_x {
-                    note.push_str(&format!(
-                        "; the run's inlet and outlet are at x = {}, {} (FV: {}, {}): a near inlet holds the approach flow uniform and raises Cd (README, validation records)",
-                        r.domain_x[0], r.domain_x[1], near.domain_x[0], near.domain_x[1]
-                    ));
-                }
+            let near = fv.nearest(r.blockage);
+            let pct = |ours: f64, refv: f64| format!("{:+.1}%", 100.0 * (ours / refv - 1.0));
+            let mut note = near.source.to_string();
+            if (r.blockage / near.blockage).ln().abs() > 0.1 {
+                note.push_str(&format!(
+                    "; the run's blockage is {:.1}%: Cd grows roughly like the blockage, about 1.59 at 5% (validation-targets.md)",
+                    100.0 * r.blockage
+                ));
+            }
+            if r.domain_x != near.domain_x {
+                note.push_str(&format!(
+                    "; the run's inlet and outlet are at x = {}, {} (FV: {}, {}): a near inlet holds the approach flow uniform and raises Cd (README, validation records)",
+                    r.domain_x[0], r.domain_x[1], near.domain_x[0], near.domain_x[1]
+                ));
+            }
+            v.push((
+                "Cd vs FV".into(),
+                format!("{cd:.3}"),
+                format!("{:.3}", near.cd),
+                pct(cd, near.cd),
+                note,
+            ));
+            for (part, ours, refv) in [
+                ("pressure", r.mean_cd_p, near.cd_p),
+                ("viscous", r.mean_cd_v, near.cd_v),
+            ] {
                 v.push((
-                    "Cd vs FV".into(),
+                    format!("Cd {part} part vs FV"),
+                    format!("{ours:.3}"),
+                    format!("{refv:.3}"),
+                    pct(ours, refv),
+                    near.source.into(),
+                ));
+            }
+            v.push((
+                "L/D vs FV".into(),
+                fmt_opt(r.wake_length, 2),
+                format!("{:.3}", near.wake_length),
+                r.wake_length
+                    .map(|l| pct(l, near.wake_length))
+                    .unwrap_or("n/a".into()),
+                near.source.into(),
+            ));
+            v.push((
+                "separation vs FV (deg)".into(),
+                fmt_opt(r.separation_angle_deg, 1),
+                format!("{:.1}", near.separation),
+                r.separation_angle_deg
+                    .map(|a| format!("{:+.1}", a - near.separation))
+                    .unwrap_or("n/a".into()),
+                near.source.into(),
+            ));
+            if !std::ptr::eq(near, &fv.unbounded) {
+                v.push((
+                    "Cd vs FV, unbounded".into(),
                     format!("{cd:.3}"),
-                    format!("{:.3}", near.cd),
-                    pct(cd, near.cd),
-                    note,
+                    format!("{:.3}", fv.unbounded.cd),
+                    pct(cd, fv.unbounded.cd),
+                    fv.unbounded.source.into(),
                 ));
-                for (part, ours, refv) in [
-                    ("pressure", r.mean_cd_p, near.cd_p),
-                    ("viscous", r.mean_cd_v, near.cd_v),
-                ] {
-                    v.push((
-                        format!("Cd {part} part vs FV"),
-                        format!("{ours:.3}"),
-                        format!("{refv:.3}"),
-                        pct(ours, refv),
-                        near.source.into(),
-                    ));
-                }
-                v.push((
-                    "L/D vs FV".into(),
-                    fmt_opt(r.wake_length, 2),
-                    format!("{:.3}", near.wake_length),
-                    r.wake_length
-                        .map(|l| pct(l, near.wake_length))
-                        .unwrap_or("n/a".into()),
-                    near.source.into(),
-                ));
-                v.push((
-                    "separation vs FV (deg)".into(),
-                    fmt_opt(r.separation_angle_deg, 1),
-                    format!("{:.1}", near.separation),
-                    r.separation_angle_deg
-                        .map(|a| format!("{:+.1}", a - near.separation))
-                        .unwrap_or("n/a".into()),
-                    near.source.into(),
-                ));
-                if !std::ptr::eq(near, &fv.unbounded) {
-                    v.push((
-                        "Cd vs FV, unbounded".into(),
-                        format!("{cd:.3}"),
-                        format!("{:.3}", fv.unbounded.cd),
-                        pct(cd, fv.unbounded.cd),
-                        fv.unbounded.source.into(),
-                    ));
-                }
             }
             v
         } else {
@@ -479,7 +509,7 @@ pub fn report(
                 r.re
             ));
         }
-        if fv.is_none() || (r.re - 40.0).abs() > 1e-9 {
+        if (r.re - 40.0).abs() > 1e-9 {
             s.push_str(&format!(
                 "| {} | Cd pressure / viscous | {:.3} / {:.3} | - | | |\n",
                 r.re, r.mean_cd_p, r.mean_cd_v
@@ -526,33 +556,65 @@ fn resolution_table(results: &[Result], others: &[(String, Vec<Result>)]) -> Str
     s
 }
 
+/// A study's `results.json`: its results, and the earlier studies its report tabulates
+/// beside them (`--compare`), so that `--report-only` redraws the same report.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Study {
+    /// The `--compare` directories as given (relative ones from the directory the command
+    /// runs in: the repository root for the records under paper/).
+    pub compare: Vec<PathBuf>,
+    pub results: Vec<Result>,
+}
+
+/// `results.json` as written now, or by earlier builds: the results alone, nothing compared.
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum StudyFile {
+    Study(Study),
+    Results(Vec<Result>),
+}
+
+/// Read the `results.json` of the study in `dir`.
+pub fn read_study(dir: &Path) -> std::result::Result<Study, String> {
+    let path = dir.join("results.json");
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let file: StudyFile =
+        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+    let study = match file {
+        StudyFile::Study(s) => s,
+        StudyFile::Results(results) => Study {
+            compare: Vec::new(),
+            results,
+        },
+    };
+    if study.results.is_empty() {
+        return Err(format!("{} holds no results", path.display()));
+    }
+    Ok(study)
+}
+
 /// Results of earlier studies (their results.json), named by directory.
 fn load_others(dirs: &[PathBuf]) -> std::result::Result<Vec<(String, Vec<Result>)>, String> {
     dirs.iter()
         .map(|d| {
-            let path = d.join("results.json");
-            let text = std::fs::read_to_string(&path).map_err(|e| {
-                format!(
-                    "--compare {}: cannot read {}: {e}",
-                    d.display(),
-                    path.display()
-                )
-            })?;
-            let r: Vec<Result> = serde_json::from_str(&text)
-                .map_err(|e| format!("--compare {}: {}: {e}", d.display(), path.display()))?;
-            Ok((d.display().to_string(), r))
+            let study = read_study(d).map_err(|e| format!("--compare {}: {e}", d.display()))?;
+            Ok((d.display().to_string(), study.results))
         })
         .collect()
 }
 
-/// Run the validation and write the report under `opts.out`.
+/// Run the validation and write `results.json` and the report under `opts.out`, with the
+/// reference `reference` (None: the one built in).
 pub fn cylinder_steady(
     opts: &Options,
-    reference: &Path,
+    reference: Option<&Path>,
 ) -> std::result::Result<Vec<Result>, String> {
     std::fs::create_dir_all(&opts.out)
         .map_err(|e| format!("cannot create {}: {e}", opts.out.display()))?;
-    // Read the studies to compare first: a typo should not cost an hour's run.
+    // Read the reference and the studies to compare first: a typo should not cost an
+    // hour's run.
+    let fv = load_fv_reference(reference)?;
     let others = load_others(&opts.compare)?;
     // Both Reynolds numbers at once: much of a step (the ILU(0) triangular solves) is
     // serial, so two runs side by side use two cores better than one after the other.
@@ -570,40 +632,53 @@ pub fn cylinder_steady(
             .map(|h| h.join().expect("validation run panicked"))
             .collect::<std::result::Result<Vec<_>, _>>()
     })?;
-    write_json_atomic(&opts.out.join("results.json"), &results).map_err(|e| e.to_string())?;
-    write_report(&results, reference, &opts.out, &others)?;
-    Ok(results)
+    let study = Study {
+        compare: opts.compare.clone(),
+        results,
+    };
+    write_json_atomic(&opts.out.join("results.json"), &study).map_err(|e| e.to_string())?;
+    write_report(&study.results, &fv, &opts.out, &others)?;
+    Ok(study.results)
 }
 
-/// Rewrite report.md and the figures from a finished study's results.json.
+/// Rewrite report.md and the figures from a finished study's results.json, with the
+/// studies it records as compared; `compare`, when not empty, replaces those (and is
+/// recorded in results.json in their place).
 pub fn report_only(
     out: &Path,
-    reference: &Path,
+    reference: Option<&Path>,
     compare: &[PathBuf],
 ) -> std::result::Result<Vec<Result>, String> {
-    let others = load_others(compare)?;
-    let path = out.join("results.json");
-    let text = std::fs::read_to_string(&path)
-        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-    let results: Vec<Result> =
-        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
-    write_report(&results, reference, out, &others)?;
-    Ok(results)
+    let fv = load_fv_reference(reference)?;
+    let mut study = read_study(out)?;
+    if !compare.is_empty() {
+        study.compare = compare.to_vec();
+    }
+    let others = load_others(&study.compare).map_err(|e| {
+        format!(
+            "{e} (compared studies are read relative to the directory the command runs in; \
+             the records under paper/ from the repository root)"
+        )
+    })?;
+    if !compare.is_empty() {
+        write_json_atomic(&out.join("results.json"), &study).map_err(|e| e.to_string())?;
+    }
+    write_report(&study.results, &fv, out, &others)?;
+    Ok(study.results)
 }
 
 fn write_report(
     results: &[Result],
-    reference: &Path,
+    fv: &FvReference,
     out: &Path,
     others: &[(String, Vec<Result>)],
 ) -> std::result::Result<(), String> {
-    let fv = load_fv_reference(reference);
-    let figures = write_figures(results, fv.as_ref(), out).map_err(|e| e.to_string())?;
+    let figures = write_figures(results, fv, out).map_err(|e| e.to_string())?;
     let fig_refs: Vec<(&str, &str)> = figures
         .iter()
         .map(|(a, b)| (a.as_str(), b.as_str()))
         .collect();
-    let md = report(results, fv.as_ref(), &fig_refs, others);
+    let md = report(results, fv, &fig_refs, others);
     write_atomic(&out.join("report.md"), md.as_bytes()).map_err(|e| e.to_string())
 }
 
@@ -622,7 +697,7 @@ fn fv_curves(fv: &FvReference, blockage: f64) -> Vec<(&FvCase, [u8; 3])> {
 /// Cp(theta) at Re = 40 and u(y) at x = 2 for both Re, against the reference curves.
 fn write_figures(
     results: &[Result],
-    fv: Option<&FvReference>,
+    fv: &FvReference,
     out: &Path,
 ) -> std::io::Result<Vec<(String, String)>> {
     use crate::plot::{Plot, Series, Style};
@@ -636,15 +711,13 @@ fn write_figures(
             style: Style::Markers,
             colour: BLUE,
         }];
-        if let Some(fv) = fv {
-            for (c, colour) in fv_curves(fv, r40.blockage) {
-                series.push(Series {
-                    label: format!("FV, blockage {}% (re40-reference.json)", 100.0 * c.blockage),
-                    points: c.cp_theta.clone(),
-                    style: Style::Line,
-                    colour,
-                });
-            }
+        for (c, colour) in fv_curves(fv, r40.blockage) {
+            series.push(Series {
+                label: format!("FV, blockage {}% (re40-reference.json)", 100.0 * c.blockage),
+                points: c.cp_theta.clone(),
+                style: Style::Line,
+                colour,
+            });
         }
         let plot = Plot {
             title: "Surface pressure, Re = 40".into(),
@@ -671,15 +744,13 @@ fn write_figures(
             colour: c,
         });
     }
-    if let Some(fv) = fv {
-        for (c, colour) in fv_curves(fv, results[0].blockage) {
-            series.push(Series {
-                label: format!("FV Re = 40, blockage {}%", 100.0 * c.blockage),
-                points: c.u_profile_x2.iter().map(|&(y, u)| (u, y)).collect(),
-                style: Style::Line,
-                colour,
-            });
-        }
+    for (c, colour) in fv_curves(fv, results[0].blockage) {
+        series.push(Series {
+            label: format!("FV Re = 40, blockage {}%", 100.0 * c.blockage),
+            points: c.u_profile_x2.iter().map(|&(y, u)| (u, y)).collect(),
+            style: Style::Line,
+            colour,
+        });
     }
     let plot = Plot {
         title: "u(y) at x = 2 (from the centre)".into(),
@@ -804,7 +875,7 @@ mod tests {
             "paper/coarse".to_string(),
             vec![result(40.0, 0.2, 0.05, 1.75)],
         )];
-        let md = report(&ours, Some(&f), &[], &others);
+        let md = report(&ours, &f, &[], &others);
         // 1.6 / 1.544 - 1 = +3.6%.
         assert!(
             md.contains(
@@ -841,7 +912,7 @@ mod tests {
         // A domain other than the reference's is said.
         let mut short = result(40.0, 0.1, 0.025, 1.6);
         short.domain_x = [-8.0, 16.0];
-        let md = report(&[short], Some(&f), &[], &[]);
+        let md = report(&[short], &f, &[], &[]);
         assert!(
             md.contains("| 40 | Cd vs FV | 1.600 | 1.544 | +3.6% | confined; the run's inlet and outlet are at x = -8, 16 (FV: -20, 40)"),
             "{md}"
@@ -850,7 +921,7 @@ mod tests {
         // At the reference's own blockage and domain no caveat, and no unbounded row twice.
         let mut unbounded = result(40.0, 0.1, 0.0025, 1.5);
         unbounded.domain_x = [-200.0, 300.0];
-        let md = report(&[unbounded], Some(&f), &[], &[]);
+        let md = report(&[unbounded], &f, &[], &[]);
         assert!(
             md.contains("| 40 | Cd vs FV | 1.500 | 1.500 | +0.0% | unbounded |"),
             "{md}"
@@ -859,22 +930,73 @@ mod tests {
         assert!(!md.contains("## Resolution and domain"), "{md}");
     }
 
-    /// The shared reference file, when present, loads with both solutions.
+    /// The built-in reference parses with both solutions, at the values the reports cite.
     #[test]
-    fn shared_reference_loads_when_present() {
-        let path =
-            Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/reference/re40-reference.json");
-        if !path.exists() {
-            eprintln!("skipped: {} not present", path.display());
-            return;
-        }
-        let f = load_fv_reference(&path).expect("re40-reference.json parses");
-        assert!((f.unbounded.cd - 1.5014).abs() < 1e-3, "{}", f.unbounded.cd);
+    fn built_in_reference_has_both_solutions() {
+        let f = load_fv_reference(None).expect("re40-reference.json parses");
+        // Cd of the two solutions (the file's cd and variant_domain20_fine_mesh.cd).
+        assert!((f.unbounded.cd - 1.5014).abs() < 1e-4, "{}", f.unbounded.cd);
+        assert_eq!(f.unbounded.cp_theta.len(), 37);
         let c = f.confined.expect("variant_domain20_fine_mesh");
-        assert!(
-            (c.cd - 1.5441).abs() < 1e-3 && c.cp_theta.len() > 10,
-            "{}",
-            c.cd
-        );
+        assert!((c.cd - 1.5441).abs() < 1e-4, "{}", c.cd);
+        assert_eq!((c.cp_theta.len(), c.u_profile_x2.len()), (37, 61));
+    }
+
+    /// A value the report uses that is missing or malformed is an error naming it; only the
+    /// confined solution may be absent.
+    #[test]
+    fn reference_without_a_value_is_an_error() {
+        let full: serde_json::Value = serde_json::from_str(FV_REFERENCE).unwrap();
+        for (path, why) in [
+            (&["cd_pressure"][..], "cd_pressure is missing"),
+            (&["u_profile_x2"][..], "u_profile_x2 is missing"),
+            (
+                &["variant_domain20_fine_mesh", "wake_length_from_rear"][..],
+                "variant_domain20_fine_mesh.wake_length_from_rear is missing",
+            ),
+        ] {
+            let mut v = full.clone();
+            let (last, parents) = path.split_last().unwrap();
+            let mut obj = &mut v;
+            for p in parents {
+                obj = &mut obj[*p];
+            }
+            obj.as_object_mut().unwrap().remove(*last);
+            let err = parse_fv_reference(&v.to_string(), "test.json").unwrap_err();
+            assert!(err.contains(why), "{err}");
+        }
+        let mut v = full.clone();
+        v["cp_theta"][3] = serde_json::json!(["a", 1.0]);
+        let err = parse_fv_reference(&v.to_string(), "test.json").unwrap_err();
+        assert!(err.contains("cp_theta"), "{err}");
+        let mut v = full;
+        v.as_object_mut()
+            .unwrap()
+            .remove("variant_domain20_fine_mesh");
+        let f = parse_fv_reference(&v.to_string(), "test.json").unwrap();
+        assert!(f.confined.is_none());
+    }
+
+    /// results.json holds the compared studies beside the results; the older layout (the
+    /// results alone) still reads, comparing nothing; no results is an error.
+    #[test]
+    fn results_json_records_the_compared_studies() {
+        let dir = std::env::temp_dir().join(format!("isph-study-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let results = vec![result(40.0, 0.1, 0.025, 1.6)];
+        let study = Study {
+            compare: vec![PathBuf::from("paper/coarse")],
+            results: results.clone(),
+        };
+        write_json_atomic(&dir.join("results.json"), &study).unwrap();
+        let back = read_study(&dir).unwrap();
+        assert_eq!(back.compare, study.compare);
+        assert_eq!(back.results[0].mean_cd, 1.6);
+        write_json_atomic(&dir.join("results.json"), &results).unwrap();
+        let old = read_study(&dir).unwrap();
+        assert!(old.compare.is_empty() && old.results.len() == 1);
+        write_json_atomic(&dir.join("results.json"), &Vec::<Result>::new()).unwrap();
+        assert!(read_study(&dir).unwrap_err().contains("holds no results"));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

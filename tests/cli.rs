@@ -1,7 +1,8 @@
 //! The `isph` binary end to end on a tiny case (about 300 particles, 10 steps): outputs,
 //! refusal to overwrite a run, exit codes and messages for bad case files and divergence,
 //! log levels; forces.csv and the body measures of summary.json on a tiny channel past a
-//! cylinder. Checkpoints and `--resume` are in tests/resume.rs.
+//! cylinder; `validate --report-only` redrawing the committed reports under paper/.
+//! Checkpoints and `--resume` are in tests/resume.rs.
 
 mod common;
 
@@ -221,6 +222,99 @@ fn bad_validate_options_exit_2_naming_the_option() {
         assert!(!out.exists(), "nothing written for a bad option");
     }
     fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The validation studies recorded under paper/ (report.md and figures from results.json).
+const STUDIES: [&str; 5] = [
+    "cylinder-steady",
+    "cylinder-steady-dx0.2",
+    "cylinder-steady-short",
+    "cylinder-steady-short-dx0.2",
+    "cylinder-steady-short-h40",
+];
+
+/// Copies of the studies' results.json, and nothing else, in `root/paper/`: a fresh clone's
+/// records with nothing beside them (no FV reference file, no figures, no report).
+fn study_records(root: &Path) {
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    for study in STUDIES {
+        let dir = root.join("paper").join(study);
+        fs::create_dir_all(&dir).unwrap();
+        let from = repo.join("paper").join(study).join("results.json");
+        fs::copy(&from, dir.join("results.json")).unwrap();
+    }
+}
+
+/// `isph validate cylinder-steady --report-only` redraws every committed report byte for
+/// byte from its results.json alone: the FV reference is built into the binary, and the
+/// compared studies (the resolution table) are the ones results.json records.
+#[test]
+fn report_only_reproduces_the_committed_reports() {
+    let root = temp_dir("report-only");
+    study_records(&root);
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    for study in STUDIES {
+        let out = format!("paper/{study}");
+        let o = isph(
+            &[
+                "validate",
+                "cylinder-steady",
+                "--report-only",
+                "--out",
+                &out,
+            ],
+            &root,
+        );
+        assert_exit(&o, 0);
+        let committed = fs::read_to_string(repo.join(&out).join("report.md")).unwrap();
+        let redrawn = fs::read_to_string(root.join(&out).join("report.md")).unwrap();
+        assert_eq!(
+            redrawn, committed,
+            "{out}/report.md differs from the committed one"
+        );
+        for figure in ["cp_re40.png", "u_profile_x2.png", "cd_history.png"] {
+            let same = fs::read(repo.join(&out).join(figure)).unwrap()
+                == fs::read(root.join(&out).join(figure)).unwrap();
+            assert!(same, "{out}/{figure} differs from the committed one");
+        }
+    }
+    fs::remove_dir_all(&root).unwrap();
+}
+
+/// A compared study that cannot be read is an error naming it, and no report is written
+/// (never a report silently without its table); so is a reference file that cannot be read.
+#[test]
+fn report_only_refuses_a_missing_comparison() {
+    let root = temp_dir("report-only-missing");
+    study_records(&root);
+    fs::remove_dir_all(root.join("paper/cylinder-steady-short-h40")).unwrap();
+    let args = ["validate", "cylinder-steady", "--report-only"];
+    let o = isph(
+        &[&args[..], &["--out", "paper/cylinder-steady"]].concat(),
+        &root,
+    );
+    assert_exit(&o, 3);
+    let err = stderr(&o);
+    assert!(
+        err.contains("--compare paper/cylinder-steady-short-h40"),
+        "{err}"
+    );
+    assert!(!root.join("paper/cylinder-steady/report.md").exists());
+    let o = isph(
+        &[
+            &args[..],
+            &["--out", "paper/cylinder-steady-short-dx0.2"],
+            &["--reference", "none.json"],
+        ]
+        .concat(),
+        &root,
+    );
+    assert_exit(&o, 3);
+    assert!(stderr(&o).contains("none.json"), "{}", stderr(&o));
+    assert!(!root
+        .join("paper/cylinder-steady-short-dx0.2/report.md")
+        .exists());
+    fs::remove_dir_all(&root).unwrap();
 }
 
 #[test]
