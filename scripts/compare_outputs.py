@@ -18,6 +18,7 @@ Checkpoints are not compared (they hold the wall clock); tests/resume.rs covers 
 Exit status 0 when everything matches, 1 otherwise (each difference is printed).
 """
 
+import csv
 import json
 import math
 import sys
@@ -34,10 +35,9 @@ def same_float(a: float, b: float) -> bool:
 
 
 def read_csv(path: Path):
-    lines = path.read_text().splitlines()
-    header = lines[0].split(",")
-    rows = [[float(c) for c in line.split(",")] for line in lines[1:]]
-    return header, rows
+    with path.open(newline="") as f:
+        rows = list(csv.reader(f))
+    return rows[0], [[float(c) for c in row] for row in rows[1:]]
 
 
 def compare_csv(a: Path, b: Path, columns=None) -> list:

@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{arg, assert_exit, case_file, isph, isph_env, stderr, temp_dir, tiny_tank};
+use common::{arg, assert_exit, case_file, isph, isph_env, read_csv, stderr, temp_dir, tiny_tank};
 use isph::testing::Channel;
 use std::fs;
 use std::path::Path;
@@ -55,12 +55,8 @@ fn run_writes_every_output() {
     assert!(resolved.contains("max_steps = 10"), "{resolved}");
 
     // steps.csv: the header and one row per step.
-    let csv = fs::read_to_string(out.join("steps.csv")).unwrap();
-    let mut lines = csv.lines();
-    assert_eq!(lines.next(), Some(STEPS_HEADER));
-    let rows: Vec<Vec<f64>> = lines
-        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
-        .collect();
+    let (header, rows) = read_csv(&out.join("steps.csv"));
+    assert_eq!(header.join(","), STEPS_HEADER);
     assert_eq!(rows.len(), 10);
     for (k, row) in rows.iter().enumerate() {
         assert_eq!(row.len(), 15);
@@ -548,18 +544,13 @@ fn bodies_write_forces_and_summary_measures() {
     assert_exit(&o, 0);
     let err = stderr(&o);
 
-    let text = fs::read_to_string(out.join("forces.csv")).unwrap();
-    let mut lines = text.lines();
-    assert_eq!(lines.next(), Some("t,cd,cl,cd_p,cd_v,cl_p,cl_v"));
-    let rows: Vec<Vec<f64>> = lines
-        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
-        .collect();
-    assert_eq!(rows.len(), 6, "{text}");
-    let steps = fs::read_to_string(out.join("steps.csv")).unwrap();
-    let step_t: Vec<f64> = steps
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').nth(1).unwrap().parse().unwrap())
+    let (header, rows) = read_csv(&out.join("forces.csv"));
+    assert_eq!(header.join(","), "t,cd,cl,cd_p,cd_v,cl_p,cl_v");
+    assert_eq!(rows.len(), 6, "{rows:?}");
+    let step_t: Vec<f64> = read_csv(&out.join("steps.csv"))
+        .1
+        .iter()
+        .map(|r| r[1])
         .collect();
     for (row, t) in rows.iter().zip(&step_t) {
         assert_eq!(row.len(), 7);
@@ -576,7 +567,7 @@ fn bodies_write_forces_and_summary_measures() {
         .unwrap_or_else(|| panic!("{err}"));
     assert!(
         line.contains(&format!("Cd {:.4}", rows[1][1])),
-        "{line}\n{text}"
+        "{line}\n{rows:?}"
     );
 
     let s = summary(&out);

@@ -7,7 +7,7 @@
 
 mod common;
 
-use common::{arg, assert_exit, case_file, stderr, temp_dir, tiny_tank, ISPH};
+use common::{arg, assert_exit, case_file, read_csv, stderr, temp_dir, tiny_tank, ISPH};
 use isph::checkpoint;
 use isph::testing::Channel;
 use std::collections::BTreeMap;
@@ -132,12 +132,9 @@ fn assert_same_outputs(a: &Path, b: &Path) {
             sb.wall_seconds = 0.0;
             assert!(sa == sb, "checkpoint {rel} differs");
         } else if rel == "timings.csv" {
-            let steps = |p: &Path| -> Vec<String> {
-                fs::read_to_string(p)
-                    .unwrap()
-                    .lines()
-                    .map(|l| l.split(',').next().unwrap().to_string())
-                    .collect()
+            let steps = |p: &Path| {
+                let (header, rows) = read_csv(p);
+                (header, rows.iter().map(|r| r[0]).collect::<Vec<f64>>())
             };
             assert_eq!(steps(pa), steps(pb), "timings.csv steps");
         } else {
