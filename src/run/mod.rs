@@ -20,7 +20,7 @@
 //!   `output.frame_interval` of simulated time, and at the end (also when a step fails:
 //!   the failing state). Particles are written in `id` order, so point k is the same
 //!   particle in every frame even though the store is reordered during the run.
-//! * `checkpoints/step-NNNNNNNN.ckpt` — [`checkpoint`] files: at the start, every
+//! * `checkpoints/step-NNNNNNNN.ckpt` — [`checkpoint`](crate::checkpoint) files: at the start, every
 //!   `checkpoint.every_steps` steps and `checkpoint.every_minutes` of wall-clock time,
 //!   when interrupted and at the end; the newest `checkpoint.keep` are kept.
 //! * `picture.png` — the final state, fluid particles coloured by speed.
@@ -33,13 +33,10 @@
 //! so a killed run never leaves a half-written one. A resumed run cuts the CSV logs and
 //! the frame list back to the checkpoint and appends from there.
 //!
-//!
 //! This module holds the time loop; its submodules the rest: `outputs` (the CSV logs and
 //! frames as they are written), `checkpoints` (when they are due, what they store),
 //! `resume` ([`resume_run`]), `summary` (`summary.json`), `diagnosis` (of a failed step),
-//! `error` ([`RunError`]), [`picture`] and [`progress`].
-//!
-//! Messages and the progress bar: [`progress`].
+//! `error` ([`RunError`]), [`picture`] and [`progress`] (messages and the progress bar).
 
 mod checkpoints;
 mod diagnosis;

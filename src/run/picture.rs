@@ -1,8 +1,8 @@
 //! A PNG of the particles: fluid and outlet particles coloured by speed (viridis), wall and
 //! inlet boundary particles (a body's surface included) dark grey, wall and inlet dummies
 //! (a body's inside) light grey, non-finite speeds red; a colour bar with its range
-//! underneath. Drawn on a [`Canvas`](crate::io::raster::Canvas) in the
-//! [`Font::Tiny`](crate::io::raster::Font::Tiny) font.
+//! underneath. Drawn on a [`Canvas`] in the
+//! [`Font::Tiny`] font.
 
 use crate::io::raster::{Canvas, Font};
 use crate::io::write_atomic;

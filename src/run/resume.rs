@@ -83,7 +83,7 @@ fn last_logged(path: &Path) -> io::Result<Option<f64>> {
 /// checkpoint's only in `time`, `solver`, `output`, `checkpoint` and `name` (changes to
 /// time-step control or the solver are reported, as the continued run then differs from
 /// an uninterrupted one). `steps.csv`, `forces.csv`, `timings.csv` and `frames.pvd` are cut
-/// back to the checkpoint, frames written after it removed, and the run goes on as [`run_case`] would
+/// back to the checkpoint, frames written after it removed, and the run goes on as [`run_case`](super::run_case) would
 /// have, appending to them: with the same build and thread count, every output except
 /// `timings.csv` and the wall-clock fields of `summary.json` comes out byte for byte as
 /// from a run that never stopped. Newer checkpoint files that fail to verify are reported
@@ -92,7 +92,7 @@ fn last_logged(path: &Path) -> io::Result<Option<f64>> {
 /// Errors: [`RunError::Resume`] when `opts.out` holds no run, no usable checkpoint, a case
 /// that does not fit the checkpoint, or a `steps.csv` (or, with bodies, a `forces.csv`)
 /// that stops short of the checkpoint;
-/// [`RunError::Case`] for an invalid `case.resolved.toml`; then as [`run_case`].
+/// [`RunError::Case`] for an invalid `case.resolved.toml`; then as [`run_case`](super::run_case).
 pub fn resume_run(opts: &RunOptions) -> Result<RunSummary, RunError> {
     let started = Instant::now();
     let out = opts.out.as_path();

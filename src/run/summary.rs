@@ -19,7 +19,7 @@ use std::path::Path;
 pub enum RunStatus {
     /// Reached `time.t_end` or `time.max_steps`.
     Finished,
-    /// A time step failed ([`StepError`]).
+    /// A time step failed ([`StepError`](crate::scheme::StepError)).
     Diverged,
     /// Stopped on request (SIGINT, SIGTERM) after writing a checkpoint.
     Interrupted,
