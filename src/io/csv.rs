@@ -34,6 +34,9 @@ pub struct CsvLog {
     cell: String,
 }
 
+/// Bytes of the writer's buffer: a row of `forces.csv` takes about 130 per body.
+const ROW_BUFFER: usize = 64 * 1024;
+
 fn invalid_input(msg: String) -> io::Error {
     io::Error::new(io::ErrorKind::InvalidInput, msg)
 }
@@ -231,8 +234,10 @@ impl CsvLog {
             .flexible(true)
             .trim(::csv::Trim::All)
             .from_reader(text.as_bytes());
+        // Past the header line, which `append` checked.
+        rdr.headers().map_err(csv_error)?;
         let start = rdr.position().byte() as usize;
-        // The header line (checked by `append`), then the rows kept, each as it was written.
+        // The header line, then the rows kept, each as it was written.
         let mut kept = String::with_capacity(text.len());
         kept.push_str(&text[..start]);
         let mut dropped = false;
@@ -271,6 +276,7 @@ impl CsvLog {
         let wtr = ::csv::WriterBuilder::new()
             .has_headers(false)
             .flexible(true)
+            .buffer_capacity(ROW_BUFFER)
             .from_writer(file);
         Ok(Self {
             wtr,
@@ -331,8 +337,9 @@ impl CsvLog {
         )))
     }
 
-    /// Hand the row in the writer's buffer to the file (one `write`: a row is far below
-    /// the buffer's 8 KiB).
+    /// Hand the row in the writer's buffer to the file: one `write`, as a row is far below
+    /// [`ROW_BUFFER`] (a longer one would go in several, and a kill between them leave a
+    /// partial line that [`append`](Self::append) removes).
     fn end_row(&mut self) -> io::Result<()> {
         self.wtr.flush()
     }
@@ -567,6 +574,9 @@ mod tests {
             fs::read_to_string(&path).unwrap(),
             "step,t\n0,0\n1,0.1\n2,2e-1\n3,0.3\n"
         );
+        // Before the first row: the header alone is left.
+        drop(CsvLog::append_up_to(&path, &["step", "t"], 1, -1.0).unwrap());
+        assert_eq!(fs::read_to_string(&path).unwrap(), "step,t\n");
         let err = CsvLog::append_up_to(&path, &["step", "t"], 2, 0.0).unwrap_err();
         assert_eq!(err.kind(), io::ErrorKind::InvalidInput);
         fs::remove_dir_all(&dir).unwrap();
