@@ -34,8 +34,8 @@ pub enum RunError {
         checkpoint: Option<PathBuf>,
         summary: Box<RunSummary>,
     },
-    /// Stopped by a signal (or [`RunOptions::stop`](super::RunOptions::stop)) after writing `checkpoint` and the
-    /// summary (status `interrupted`).
+    /// Stopped by a signal (or [`RunOptions::stop`](super::RunOptions::stop)) after
+    /// writing `checkpoint` and the summary (status `interrupted`).
     Interrupted {
         signal: usize,
         step: usize,

@@ -20,8 +20,8 @@
 //!   `output.frame_interval` of simulated time, and at the end (also when a step fails:
 //!   the failing state). Particles are written in `id` order, so point k is the same
 //!   particle in every frame even though the store is reordered during the run.
-//! * `checkpoints/step-NNNNNNNN.ckpt` — [`checkpoint`](crate::checkpoint) files: at the start, every
-//!   `checkpoint.every_steps` steps and `checkpoint.every_minutes` of wall-clock time,
+//! * `checkpoints/step-NNNNNNNN.ckpt` — [`checkpoint`](crate::checkpoint) files: at the
+//!   start, every `checkpoint.every_steps` steps and `checkpoint.every_minutes` of wall-clock time,
 //!   when interrupted and at the end; the newest `checkpoint.keep` are kept.
 //! * `picture.png` — the final state, fluid particles coloured by speed.
 //! * `summary.json` — [`RunSummary`], written last (status `finished`, `diverged` or

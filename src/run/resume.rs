@@ -83,8 +83,9 @@ fn last_logged(path: &Path) -> io::Result<Option<f64>> {
 /// checkpoint's only in `time`, `solver`, `output`, `checkpoint` and `name` (changes to
 /// time-step control or the solver are reported, as the continued run then differs from
 /// an uninterrupted one). `steps.csv`, `forces.csv`, `timings.csv` and `frames.pvd` are cut
-/// back to the checkpoint, frames written after it removed, and the run goes on as [`run_case`](super::run_case) would
-/// have, appending to them: with the same build and thread count, every output except
+/// back to the checkpoint, frames written after it removed, and the run goes on as
+/// [`run_case`](super::run_case) would have, appending to them: with the same build and
+/// thread count, every output except
 /// `timings.csv` and the wall-clock fields of `summary.json` comes out byte for byte as
 /// from a run that never stopped. Newer checkpoint files that fail to verify are reported
 /// and renamed `*.ckpt.corrupt`.
@@ -92,7 +93,8 @@ fn last_logged(path: &Path) -> io::Result<Option<f64>> {
 /// Errors: [`RunError::Resume`] when `opts.out` holds no run, no usable checkpoint, a case
 /// that does not fit the checkpoint, or a `steps.csv` (or, with bodies, a `forces.csv`)
 /// that stops short of the checkpoint;
-/// [`RunError::Case`] for an invalid `case.resolved.toml`; then as [`run_case`](super::run_case).
+/// [`RunError::Case`] for an invalid `case.resolved.toml`; then as
+/// [`run_case`](super::run_case).
 pub fn resume_run(opts: &RunOptions) -> Result<RunSummary, RunError> {
     let started = Instant::now();
     let out = opts.out.as_path();
@@ -217,7 +219,6 @@ fn resume_logs(
     state: &RunState,
     refuse: &dyn Fn(String) -> RunError,
 ) -> Result<Logs, RunError> {
-    // The logs, cut back to the checkpoint's step.
     let step = state.step as usize;
     let steps_csv = out.join("steps.csv");
     let steps = CsvLog::append_up_to(&steps_csv, &header_of::<StepRow>().at(out)?, 0, step as f64)
