@@ -21,8 +21,9 @@
 //!   the failing state). Particles are written in `id` order, so point k is the same
 //!   particle in every frame even though the store is reordered during the run.
 //! * `checkpoints/step-NNNNNNNN.ckpt` — [`checkpoint`](crate::checkpoint) files: at the
-//!   start, every `checkpoint.every_steps` steps and `checkpoint.every_minutes` of wall-clock time,
-//!   when interrupted and at the end; the newest `checkpoint.keep` are kept.
+//!   start, every `checkpoint.every_steps` steps and `checkpoint.every_minutes` of
+//!   wall-clock time, when interrupted and at the end; the newest `checkpoint.keep` are
+//!   kept.
 //! * `picture.png` — the final state, fluid particles coloured by speed.
 //! * `summary.json` — [`RunSummary`], written last (status `finished`, `diverged` or
 //!   `interrupted`, and why). With bodies it also holds the first body's force statistics
