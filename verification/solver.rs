@@ -1,5 +1,5 @@
 //! Whole-solver verification cases with closed-form answers
-//! (../shared/reference/validation-targets.md section 3). Each runs a coarse version
+//! (validation/reference/validation-targets.md section 3). Each runs a coarse version
 //! of the case file in cases/verification/ so the suite stays fast.
 
 use isph::config::{parse_case, Case};
