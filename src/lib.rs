@@ -23,4 +23,5 @@ pub mod setup;
 #[doc(hidden)]
 pub mod testing;
 pub mod validate;
+pub mod validate_dam_break;
 pub mod verify;

@@ -97,28 +97,36 @@ const VALIDATE_EXAMPLES: &str = "Examples:
   isph validate cylinder-steady --dx 0.2 --compare paper/cylinder-steady
                                                 # beside the dx = 0.1 study
   isph validate cylinder-steady --report-only   # redraw report.md and figures from results.json
+  isph validate dam-break                       # dx = 0.02 and 0.01 to t = 8 -> paper/dam-break/
+  isph validate dam-break --dx 0.05 --dx 0.04 --t-end 1 --out /tmp/db   # a quick look
 
 Studies:
   cylinder-steady   steady flow past a cylinder at Re = 34 and 40 (paper section 3.2):
                     Cd, wake length, separation angle, Cp(theta), u(y) at x = 2, against
-                    the literature bands and ../shared/reference/re40-reference.json";
+                    the literature bands and ../shared/reference/re40-reference.json
+  dam-break         collapse of a water column 1 wide and 2 high (Re 4.27e4): front,
+                    column height, volume and pictures against Martin & Moyce (1952)";
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 enum Study {
     /// Steady flow past a cylinder at Re = 34 and 40.
     CylinderSteady,
+    /// Collapse of a water column (dam break) against Martin & Moyce (1952).
+    DamBreak,
 }
 
 #[derive(Debug, Args)]
 struct ValidateArgs {
     /// Which study.
     study: Study,
-    /// Particle spacing dx/D.
-    #[arg(long, default_value_t = 0.1)]
-    dx: f64,
-    /// Longest simulated time; each run stops earlier once its drag is steady.
-    #[arg(long, default_value_t = 60.0)]
-    t_end: f64,
+    /// Particle spacing dx/D [default: 0.1]; dam-break: repeatable or comma-separated,
+    /// one run each [default: 0.02, 0.01].
+    #[arg(long, value_delimiter = ',')]
+    dx: Vec<f64>,
+    /// Longest simulated time [default: 60, each run stopping earlier once its drag is
+    /// steady; dam-break: 8].
+    #[arg(long)]
+    t_end: Option<f64>,
     /// Report directory [default: paper/<study>].
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
@@ -199,11 +207,19 @@ fn main() -> ExitCode {
 
 /// `isph validate STUDY`: run it and write the report.
 fn validate(args: ValidateArgs) -> ExitCode {
-    if !(args.dx > 0.0 && args.dx <= 0.5) {
-        eprintln!(
-            "error: `--dx` = {}: must be in (0, 0.5] (particle spacing in diameters)",
-            args.dx
-        );
+    if let Study::DamBreak = args.study {
+        return validate_dam_break(args);
+    }
+    let dx = match args.dx.as_slice() {
+        [] => 0.1,
+        [dx] => *dx,
+        _ => {
+            eprintln!("error: `--dx`: cylinder-steady takes one spacing");
+            return ExitCode::from(2);
+        }
+    };
+    if !(dx > 0.0 && dx <= 0.5) {
+        eprintln!("error: `--dx` = {dx}: must be in (0, 0.5] (particle spacing in diameters)");
         return ExitCode::from(2);
     }
     if let Some(h) = args.height {
@@ -235,13 +251,12 @@ fn validate(args: ValidateArgs) -> ExitCode {
             }
         }
     }
-    let Study::CylinderSteady = args.study;
     let out = args
         .out
         .unwrap_or_else(|| PathBuf::from("paper/cylinder-steady"));
     let opts = isph::validate::Options {
-        dx: args.dx,
-        t_end: args.t_end,
+        dx,
+        t_end: args.t_end.unwrap_or(60.0),
         out: out.clone(),
         quiet: args.quiet,
         height: args.height,
@@ -273,6 +288,63 @@ fn validate(args: ValidateArgs) -> ExitCode {
             }
             println!("report: {}", out.join("report.md").display());
             ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(3)
+        }
+    }
+}
+
+/// `isph validate dam-break`: run (or with --report-only redraw) and write the report;
+/// exit 3 when a run stopped early (the report is written all the same).
+fn validate_dam_break(args: ValidateArgs) -> ExitCode {
+    use isph::validate_dam_break as db;
+    let dx = if args.dx.is_empty() {
+        db::DEFAULT_DX.to_vec()
+    } else {
+        args.dx.clone()
+    };
+    for &d in &dx {
+        if !(d > 0.0 && d <= 0.1) {
+            eprintln!(
+                "error: `--dx` = {d}: must be in (0, 0.1] (particle spacing over the column width; at least 10 across)"
+            );
+            return ExitCode::from(2);
+        }
+    }
+    let t_end = args.t_end.unwrap_or(8.0);
+    if !(t_end > 0.0 && t_end.is_finite()) {
+        eprintln!("error: `--t-end` = {t_end}: must be a positive number");
+        return ExitCode::from(2);
+    }
+    let out = args.out.unwrap_or_else(|| PathBuf::from("paper/dam-break"));
+    let done = if args.report_only {
+        db::report_only(&out)
+    } else {
+        db::dam_break(&db::Options {
+            dx,
+            t_end,
+            out: out.clone(),
+            quiet: args.quiet,
+        })
+    };
+    match done {
+        Ok(runs) => {
+            for c in db::criteria(&runs, &db::reference()[0]) {
+                println!(
+                    "{} {}: {}",
+                    if c.pass { "PASS" } else { "FAIL" },
+                    c.name,
+                    c.value
+                );
+            }
+            println!("report: {}", out.join("report.md").display());
+            if runs.iter().any(|r| r.failure.is_some()) {
+                ExitCode::from(3)
+            } else {
+                ExitCode::SUCCESS
+            }
         }
         Err(e) => {
             eprintln!("error: {e}");

@@ -61,7 +61,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// Columns of `steps.csv`, in order.
-pub const STEPS_COLUMNS: [&str; 15] = [
+pub const STEPS_COLUMNS: [&str; 17] = [
     "step",
     "t",
     "dt",
@@ -77,6 +77,8 @@ pub const STEPS_COLUMNS: [&str; 15] = [
     "max_div",
     "max_speed",
     "fluid_volume",
+    "near_wall",
+    "min_wall_distance",
 ];
 
 /// Columns of `timings.csv`: the step, then wall-clock seconds of each stage of it
@@ -485,7 +487,7 @@ fn diagnose(sim: &Simulation, error: &StepError, step: usize, t: f64) -> Failure
             kind,
             ..
         } => Some(named("non-finite value", particle, x, y, Some(kind))),
-        StepError::Escaped { particle, x, y } => {
+        StepError::Escaped { particle, x, y, .. } => {
             Some(named("left the domain", particle, x, y, Some(Kind::Fluid)))
         }
         _ => (0..p.len())
@@ -772,7 +774,7 @@ struct Totals {
     last: Option<[f64; 2]>,
 }
 
-fn csv_row(st: &StepStats, particles: usize, fluid: usize) -> [f64; 15] {
+fn csv_row(st: &StepStats, particles: usize, fluid: usize) -> [f64; 17] {
     [
         st.step as f64,
         st.t,
@@ -789,6 +791,8 @@ fn csv_row(st: &StepStats, particles: usize, fluid: usize) -> [f64; 15] {
         st.max_div,
         st.max_speed,
         st.fluid_volume,
+        st.near_wall as f64,
+        st.min_wall_distance,
     ]
 }
 

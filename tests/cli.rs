@@ -17,7 +17,7 @@ fn tiny() -> String {
 
 const STEPS_HEADER: &str = "step,t,dt,particles,fluid_particles,free_surface,viscous_u_iters,\
 viscous_u_residual,viscous_v_iters,viscous_v_residual,pressure_iters,pressure_residual,\
-max_div,max_speed,fluid_volume";
+max_div,max_speed,fluid_volume,near_wall,min_wall_distance";
 
 fn summary(out: &Path) -> serde_json::Value {
     let text = fs::read_to_string(out.join("summary.json")).unwrap();

@@ -2,4 +2,6 @@
 //! pressure, wake measures.
 
 pub mod forces;
+pub mod front;
 pub mod wake;
+pub mod wall_distance;

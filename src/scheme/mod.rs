@@ -34,6 +34,10 @@ pub struct StepStats {
     pub max_speed: f64,
     pub free_surface: usize,
     pub fluid_volume: f64,
+    /// Fluid particles nearer a wall line than dx/4, and the smallest fluid-wall distance
+    /// (src/diagnostics/wall_distance.rs).
+    pub near_wall: usize,
+    pub min_wall_distance: f64,
     /// Wall-clock seconds spent in each stage of this step.
     pub seconds: StageSeconds,
 }
@@ -90,8 +94,14 @@ pub enum StepError {
         stage: &'static str,
         message: String,
     },
-    /// A fluid particle left the domain.
-    Escaped { particle: usize, x: f64, y: f64 },
+    /// A fluid particle left the domain through `wall` (left, right, bottom or top wall,
+    /// or body N).
+    Escaped {
+        particle: usize,
+        x: f64,
+        y: f64,
+        wall: String,
+    },
     /// The CFL/force time step fell below DT_COLLAPSE of the first step's.
     TimeStepCollapsed { dt: f64, initial: f64 },
 }
@@ -113,9 +123,9 @@ impl std::fmt::Display for StepError {
             StepError::Preconditioner { stage, message } => {
                 write!(f, "preconditioner for `{stage}` failed: {message}")
             }
-            StepError::Escaped { particle, x, y } => write!(
+            StepError::Escaped { particle, x, y, wall } => write!(
                 f,
-                "fluid particle {particle} left the domain at ({x:.6}, {y:.6})"
+                "fluid particle {particle} left the domain through the {wall} at ({x:.6}, {y:.6})"
             ),
             StepError::TimeStepCollapsed { dt, initial } => write!(
                 f,
@@ -450,7 +460,15 @@ impl Simulation {
                 }
             }
         }
+        let near = crate::diagnostics::wall_distance::wall_proximity(
+            p,
+            &self.grid,
+            &self.period,
+            0.25 * self.params.dx,
+        );
         Ok(StepStats {
+            near_wall: near.near,
+            min_wall_distance: near.min_distance,
             step: self.step,
             t: self.t,
             dt,
@@ -531,15 +549,29 @@ impl Simulation {
             if p.kind[i] != Kind::Fluid {
                 continue;
             }
-            let out_x = !self.period.periodic_x && (p.x[i] < d.x[0] - e || p.x[i] > d.x[1] + e);
-            let out_y = !self.period.periodic_y && (p.y[i] < d.y[0] - e || p.y[i] > d.y[1] + e);
-            if out_x || out_y {
-                return Err(StepError::Escaped {
-                    particle: p.id[i] as usize,
-                    x: p.x[i],
-                    y: p.y[i],
-                });
-            }
+            let (px, py) = (!self.period.periodic_x, !self.period.periodic_y);
+            let side = [
+                (px && p.x[i] < d.x[0] - e, "left"),
+                (px && p.x[i] > d.x[1] + e, "right"),
+                (py && p.y[i] < d.y[0] - e, "bottom"),
+                (py && p.y[i] > d.y[1] + e, "top"),
+            ];
+            // Inside a body by more than the slack: through its surface.
+            let body = self.case.bodies.iter().position(|b| {
+                let crate::config::Body::Circle { centre, diameter } = *b;
+                (p.x[i] - centre[0]).hypot(p.y[i] - centre[1]) < 0.5 * diameter - e
+            });
+            let wall = match (side.iter().find(|s| s.0), body) {
+                (Some((_, s)), _) => format!("{s} wall"),
+                (None, Some(b)) => format!("surface of body {}", b + 1),
+                (None, None) => continue,
+            };
+            return Err(StepError::Escaped {
+                particle: p.id[i] as usize,
+                x: p.x[i],
+                y: p.y[i],
+                wall,
+            });
         }
         Ok(())
     }

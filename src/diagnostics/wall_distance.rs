@@ -1,0 +1,161 @@
+//! How close fluid particles come to the walls: the early sign of a particle about to
+//! cross one (issue 8, item 3). The distance is that of the particle in front of the wall
+//! line at its nearest wall boundary particle, in the tangent-line frame of
+//! [`WallFrame`] (Morris, Fox & Zhu 1997): the wall line lies `wall_dist` along that
+//! particle's normal.
+
+use crate::neighbours::CellGrid;
+use crate::particles::{Kind, Particles, Periodicity};
+use crate::scheme::boundary::WallFrame;
+
+/// Fluid particles nearer a wall line than a threshold, and the nearest seen.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WallProximity {
+    /// Fluid particles closer to a wall line than the threshold (behind it included).
+    pub near: usize,
+    /// Smallest distance of a fluid particle in front of a wall line (negative: behind
+    /// it); infinite when no fluid particle has a wall boundary particle within reach.
+    pub min_distance: f64,
+}
+
+/// Distance of fluid particle i in front of the wall line at its nearest wall boundary
+/// particle among those `grid` finds near it (3 x 3 cells), or None when there is none.
+/// `grid` bins all particles in their current order; the walls are at rest, so a grid
+/// built earlier in the step still finds them.
+pub fn distance_to_wall(
+    p: &Particles,
+    grid: &CellGrid,
+    period: &Periodicity,
+    i: usize,
+) -> Option<f64> {
+    let mut best: Option<(f64, usize)> = None;
+    grid.for_each_near(p.x[i], p.y[i], |k| {
+        let k = k as usize;
+        if k < p.len() && p.kind[k] == Kind::Wall {
+            let (dx, dy) = period.min_image(p.x[k] - p.x[i], p.y[k] - p.y[i]);
+            let r2 = dx * dx + dy * dy;
+            if best.is_none_or(|(b, _)| r2 < b) {
+                best = Some((r2, k));
+            }
+        }
+    });
+    let (_, k) = best?;
+    let (dx, dy) = period.min_image(p.x[k] - p.x[i], p.y[k] - p.y[i]);
+    let d = p.wall_dist[k];
+    let frame = WallFrame {
+        sx: dx + d * p.nx[k],
+        sy: dy + d * p.ny[k],
+        nx: p.nx[k],
+        ny: p.ny[k],
+    };
+    Some(frame.d_fluid())
+}
+
+/// Count the fluid particles closer to a wall than `threshold` (the run uses dx/4) and
+/// find the smallest distance.
+pub fn wall_proximity(
+    p: &Particles,
+    grid: &CellGrid,
+    period: &Periodicity,
+    threshold: f64,
+) -> WallProximity {
+    let mut out = WallProximity {
+        near: 0,
+        min_distance: f64::INFINITY,
+    };
+    for i in 0..p.len() {
+        if p.kind[i] != Kind::Fluid {
+            continue;
+        }
+        if let Some(d) = distance_to_wall(p, grid, period, i) {
+            if d < threshold {
+                out.near += 1;
+            }
+            out.min_distance = out.min_distance.min(d);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::parse_case;
+    use crate::neighbours;
+    use crate::scheme::Simulation;
+
+    /// A tank with walls on the left, right and bottom (dx = 0.1): fluid laid half a
+    /// spacing off each wall line.
+    fn tank() -> Simulation {
+        let text = r#"name = "walls"
+[domain]
+x = [0.0, 1.0]
+y = [0.0, 1.5]
+left = "wall"
+right = "wall"
+bottom = "wall"
+top = "open"
+[[fluid]]
+x = [0.0, 1.0]
+y = [0.0, 1.0]
+[physics]
+re = 100.0
+gravity = [0.0, -1.0]
+[resolution]
+dx = 0.1
+[time]
+t_end = 0.1
+"#;
+        Simulation::new(parse_case(text, "walls.toml").unwrap())
+    }
+
+    fn grid(p: &Particles, period: &Periodicity) -> CellGrid {
+        CellGrid::build(&p.x, &p.y, neighbours::max_support(&p.h), period)
+    }
+
+    /// As laid, every fluid particle next to a wall is half a spacing from its line and
+    /// none is nearer than a quarter spacing.
+    #[test]
+    fn laid_fluid_is_half_a_spacing_off_the_walls() {
+        let sim = tank();
+        let p = &sim.particles;
+        let g = grid(p, &sim.period);
+        let w = wall_proximity(p, &g, &sim.period, 0.025);
+        assert_eq!(w.near, 0);
+        assert!((w.min_distance - 0.05).abs() < 1e-12, "{}", w.min_distance);
+        // A particle in the bottom row is 0.05 above the bed's line y = 0.
+        let i = (0..p.len())
+            .find(|&i| {
+                p.kind[i] == Kind::Fluid
+                    && (p.y[i] - 0.05).abs() < 1e-9
+                    && (p.x[i] - 0.45).abs() < 1e-9
+            })
+            .unwrap();
+        let d = distance_to_wall(p, &g, &sim.period, i).unwrap();
+        assert!((d - 0.05).abs() < 1e-12, "{d}");
+    }
+
+    /// Moving particles toward the walls: 0.02 from the bed and 0.01 behind the right
+    /// wall line are counted (threshold 0.025) and the smallest distance is -0.01; a
+    /// particle far from every wall has no distance.
+    #[test]
+    fn particles_near_or_behind_a_wall_are_counted() {
+        let mut sim = tank();
+        let p = &mut sim.particles;
+        let fluid: Vec<usize> = (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid).collect();
+        let (a, b, c) = (fluid[3], fluid[10], fluid[44]);
+        p.x[a] = 0.45;
+        p.y[a] = 0.02;
+        p.x[b] = 1.01;
+        p.y[b] = 0.55;
+        // Far from every wall (the open top): no wall particle within reach.
+        p.x[c] = 0.5;
+        p.y[c] = 1.4;
+        let g = grid(p, &sim.period);
+        let w = wall_proximity(p, &g, &sim.period, 0.025);
+        assert_eq!(w.near, 2);
+        assert!((w.min_distance + 0.01).abs() < 1e-12, "{}", w.min_distance);
+        assert!((distance_to_wall(p, &g, &sim.period, a).unwrap() - 0.02).abs() < 1e-12);
+        assert_eq!(distance_to_wall(p, &g, &sim.period, c), None);
+    }
+}
