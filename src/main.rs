@@ -312,6 +312,13 @@ fn validate_dam_break(args: ValidateArgs) -> ExitCode {
             );
             return ExitCode::from(2);
         }
+        // The column (1 wide, 2 high) is laid in whole particles.
+        if ((1.0 / d) - (1.0 / d).round()).abs() > 1e-6 {
+            eprintln!(
+                "error: `--dx` = {d}: must divide the column width 1 (e.g. 0.05, 0.02, 0.01), else the column laid is not 1 wide"
+            );
+            return ExitCode::from(2);
+        }
     }
     let t_end = args.t_end.unwrap_or(8.0);
     if !(t_end > 0.0 && t_end.is_finite()) {

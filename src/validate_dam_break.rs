@@ -540,7 +540,11 @@ pub fn report(runs: &[Run], figures: &[(String, String)]) -> String {
         s.push_str("---|---|");
     }
     s.push('\n');
-    for (&t, &z) in mm.t.iter().zip(&mm.z) {
+    // Only the points where the front still runs free (before the far wall).
+    let free = runs.first().map_or(f64::INFINITY, |r| {
+        (r.domain_x[1] - r.domain_x[0]) / r.column[0]
+    });
+    for (&t, &z) in mm.t.iter().zip(&mm.z).filter(|(_, &z)| z < free) {
         s.push_str(&format!("| {t} | {z} |"));
         for r in runs {
             match at_t(r, t, |x| x.front) {

@@ -535,3 +535,117 @@ fn demo_case_is_valid() {
         .sum();
     assert!(fluid / case.resolution.dx.powi(2) <= 20_000.0 && case.time.t_end <= 20.0);
 }
+
+// `isph validate dam-break` end to end on a coarse, short study (dx = 0.1 and 0.05, the
+// column 10 and 20 particles wide, to t = 0.75): the report, results.json, figures and
+// pictures are written; `--report-only` redraws the same report; bad options exit 2.
+
+#[test]
+fn dam_break_study_writes_report_and_redraws_it() {
+    let dir = temp_dir("dam-break");
+    let out = dir.join("report");
+    let o = isph(
+        &[
+            "validate",
+            "dam-break",
+            "--dx",
+            "0.1",
+            "--dx",
+            "0.05",
+            "--t-end",
+            "0.75",
+            "--out",
+            arg(&out),
+            "--quiet",
+        ],
+        &dir,
+    );
+    let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
+    // Exit 0 when both ran to t_end, 3 when one stopped early; the report is written
+    // either way and says which.
+    let code = o.status.code();
+    assert!(matches!(code, Some(0) | Some(3)), "{}", stderr(&o));
+    assert!(stdout.contains("report: "), "{stdout}");
+    for f in [
+        "report.md",
+        "results.json",
+        "front.png",
+        "height.png",
+        "volume.png",
+    ] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    let md = fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("## Pass criteria (issue 8)"), "{md}");
+    assert!(md.contains("fronts at dx = 0.1 and 0.05 within 3%"), "{md}");
+    assert!(md.contains("no particle escaping (dx = 0.05)"), "{md}");
+    assert!(
+        md.contains(
+            "| T | Martin & Moyce | isph dx = 0.1 | difference | isph dx = 0.05 | difference |"
+        ),
+        "{md}"
+    );
+    assert!(
+        md.contains("validate dam-break --dx 0.1 --dx 0.05 --t-end 0.75"),
+        "{md}"
+    );
+    // The first point of the experiment (T = 0.832, t = 0.588) is reached by both runs
+    // (the case runs to about t = 0.65 before the free-surface physics fix).
+    let row = md
+        .lines()
+        .find(|l| l.starts_with("| 0.832 | 1.217 |"))
+        .unwrap();
+    assert!(!row.contains(" - |"), "{row}");
+    // T = 1 is due at t = 0.707: a picture at dx = 0.1 is drawn if the run got there.
+    let v: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    let runs = v.as_array().unwrap();
+    assert_eq!(runs.len(), 2);
+    assert_eq!(runs[0]["dx"], 0.1);
+    for r in runs {
+        // At t = 0 the front is the column's width and the height its height.
+        let s0 = &r["samples"][0];
+        assert!((s0["front"].as_f64().unwrap() - 1.0).abs() < 1e-9, "{s0}");
+        assert!((s0["height"].as_f64().unwrap() - 2.0).abs() < 1e-9, "{s0}");
+        for (t, file) in r["pictures"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| (p[0].as_f64().unwrap(), p[1].as_str().unwrap()))
+        {
+            assert!(t >= 1.0 && out.join(file).exists(), "{file}");
+        }
+    }
+    // --report-only redraws the same report from results.json.
+    fs::remove_file(out.join("report.md")).unwrap();
+    let o = isph(
+        &["validate", "dam-break", "--report-only", "--out", arg(&out)],
+        &dir,
+    );
+    // The same exit status: 3 when a run of the study stopped early.
+    assert_eq!(o.status.code(), code, "{}", stderr(&o));
+    assert_eq!(fs::read_to_string(out.join("report.md")).unwrap(), md);
+    fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn dam_break_bad_options_exit_2_writing_nothing() {
+    let dir = temp_dir("dam-break-bad");
+    let out = dir.join("report");
+    for (flag, value, allowed) in [
+        ("--dx", "0.2", "must be in (0, 0.1]"),
+        ("--dx", "0.03", "must divide the column width 1"),
+        ("--t-end", "0", "must be a positive number"),
+    ] {
+        let o = isph(
+            &["validate", "dam-break", flag, value, "--out", arg(&out)],
+            &dir,
+        );
+        assert_exit(&o, 2);
+        let err = stderr(&o);
+        assert!(err.contains(&format!("`{flag}` = {value}")), "{err}");
+        assert!(err.contains(allowed), "{err}");
+        assert!(!out.exists(), "nothing written for a bad option");
+    }
+    fs::remove_dir_all(&dir).unwrap();
+}

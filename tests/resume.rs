@@ -397,10 +397,10 @@ fn unstable_case_is_diagnosed_and_keeps_its_last_good_checkpoint() {
     let summary: serde_json::Value = serde_json::from_str(&text).unwrap();
     assert_eq!(summary["status"], "diverged");
     assert_eq!(summary["steps"], 4);
-    assert!(summary["reason"]
-        .as_str()
-        .unwrap()
-        .contains("left the domain"));
+    let reason = summary["reason"].as_str().unwrap();
+    // The message names the wall the particle crossed.
+    assert!(reason.contains("left the domain through the "), "{reason}");
+    assert!(reason.contains(" wall at ("), "{reason}");
     let f = &summary["failure"];
     assert_eq!(f["step"], 5);
     assert_eq!(f["t"], 0.8);
