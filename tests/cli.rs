@@ -62,12 +62,20 @@ fn run_writes_every_output() {
         .collect();
     assert_eq!(rows.len(), 10);
     for (k, row) in rows.iter().enumerate() {
-        assert_eq!(row.len(), 15);
+        assert_eq!(row.len(), 17);
         assert_eq!(row[0], (k + 1) as f64, "step column");
         assert!(row[2] > 0.0, "dt > 0");
         assert_eq!(row[4], 96.0, "fluid particles");
         assert!(row[3] > row[4], "walls counted in particles");
         assert!(row[10] >= 1.0, "pressure iterations");
+        // A tank at rest: fluid laid half a spacing (0.025) off the walls stays clear of
+        // a quarter spacing, and the nearest is within a spacing of the wall line.
+        assert_eq!(row[15], 0.0, "fluid particles nearer a wall than dx/4");
+        assert!(
+            row[16] > 0.0125 && row[16] < 0.05,
+            "min wall distance {}",
+            row[16]
+        );
     }
 
     // Frames: t = 0, every 0.03 of simulated time, the end; all listed and present.
