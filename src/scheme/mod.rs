@@ -94,8 +94,8 @@ pub enum StepError {
         stage: &'static str,
         message: String,
     },
-    /// A fluid particle left the domain through `wall` (left, right, bottom or top wall,
-    /// or body N).
+    /// A fluid particle left the domain through `wall`: the left, right, bottom or top
+    /// wall, another kind of side ("top side (Open)"), or the surface of body N.
     Escaped {
         particle: usize,
         x: f64,
@@ -551,10 +551,10 @@ impl Simulation {
             }
             let (px, py) = (!self.period.periodic_x, !self.period.periodic_y);
             let side = [
-                (px && p.x[i] < d.x[0] - e, "left"),
-                (px && p.x[i] > d.x[1] + e, "right"),
-                (py && p.y[i] < d.y[0] - e, "bottom"),
-                (py && p.y[i] > d.y[1] + e, "top"),
+                (px && p.x[i] < d.x[0] - e, "left", d.left),
+                (px && p.x[i] > d.x[1] + e, "right", d.right),
+                (py && p.y[i] < d.y[0] - e, "bottom", d.bottom),
+                (py && p.y[i] > d.y[1] + e, "top", d.top),
             ];
             // Inside a body by more than the slack: through its surface.
             let body = self.case.bodies.iter().position(|b| {
@@ -562,7 +562,8 @@ impl Simulation {
                 (p.x[i] - centre[0]).hypot(p.y[i] - centre[1]) < 0.5 * diameter - e
             });
             let wall = match (side.iter().find(|s| s.0), body) {
-                (Some((_, s)), _) => format!("{s} wall"),
+                (Some((_, s, crate::config::Side::Wall)), _) => format!("{s} wall"),
+                (Some((_, s, kind)), _) => format!("{s} side ({kind:?})"),
                 (None, Some(b)) => format!("surface of body {}", b + 1),
                 (None, None) => continue,
             };
