@@ -719,6 +719,7 @@ fn write_figures(runs: &[Run], out: &Path) -> std::io::Result<Vec<(String, Strin
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::particles::Periodicity;
 
     /// A run whose front is Z = 1 + T (so known at every T), sampled every 0.1 in T.
     fn run(dx: f64, slope: f64) -> Run {
@@ -757,6 +758,36 @@ mod tests {
             t_impact: None,
             pictures: vec![],
         }
+    }
+
+    /// The bulk kernel sum sees compression: a block squeezed to 98% of its spacing in x
+    /// (the occupied area to 98%) raises it by 1/0.98 (to 0.2%: the lattice sum of the
+    /// kernel varies a little with the spacing), and only bulk particles count.
+    #[test]
+    fn bulk_kernel_sum_measures_compression() {
+        let dx = 0.02;
+        let h = 1.3 * dx;
+        let sum = |sx: f64| {
+            let mut p = Particles::default();
+            for j in 0..30 {
+                for i in 0..30 {
+                    p.push(Kind::Fluid, i as f64 * sx, j as f64 * dx, dx * dx, h);
+                }
+            }
+            let fluid = vec![true; p.len()];
+            let counts = fluid_neighbour_counts(&p.x, &p.y, &fluid, 2.0 * h, &Periodicity::none());
+            // Bulk: (30 - 4)^2 particles (two layers at each edge excluded).
+            assert_eq!(
+                counts.iter().filter(|&&c| c >= BULK_NEIGHBOURS).count(),
+                26 * 26
+            );
+            let grid = CellGrid::build(&p.x, &p.y, 2.0 * h, &Periodicity::none());
+            bulk_kernel_sum(&p, &grid, &counts, h).unwrap()
+        };
+        let (c0, c1) = (sum(dx), sum(0.98 * dx));
+        // The Wendland C2 lattice sum at h = 1.3 dx is 1.0105, not 1: only ratios are used.
+        assert!((c0 - 1.0105).abs() < 1e-3, "{c0}");
+        assert!((c1 / c0 * 0.98 - 1.0).abs() < 2e-3, "{c0} {c1}");
     }
 
     /// The reference parses: two series, equal lengths, T increasing; the first is the
