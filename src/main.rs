@@ -300,6 +300,18 @@ fn validate(args: ValidateArgs) -> ExitCode {
 /// exit 3 when a run stopped early (the report is written all the same).
 fn validate_dam_break(args: ValidateArgs) -> ExitCode {
     use isph::validate_dam_break as db;
+    for (name, given) in [
+        ("--height", args.height.is_some()),
+        ("--cfl", args.cfl.is_some()),
+        ("--upstream", args.upstream.is_some()),
+        ("--downstream", args.downstream.is_some()),
+        ("--compare", !args.compare.is_empty()),
+    ] {
+        if given {
+            eprintln!("error: `{name}` is an option of cylinder-steady, not of dam-break");
+            return ExitCode::from(2);
+        }
+    }
     let dx = if args.dx.is_empty() {
         db::DEFAULT_DX.to_vec()
     } else {
