@@ -112,7 +112,7 @@ pub(super) fn diagnose(sim: &Simulation, error: &StepError, step: usize, t: f64)
             kind,
             ..
         } => Some(named("non-finite value", particle, x, y, Some(kind))),
-        StepError::Escaped { particle, x, y } => {
+        StepError::Escaped { particle, x, y, .. } => {
             Some(named("left the domain", particle, x, y, Some(Kind::Fluid)))
         }
         _ => (0..p.len())

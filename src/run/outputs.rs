@@ -42,6 +42,11 @@ pub struct StepRow {
     pub max_speed: f64,
     #[serde(serialize_with = "real")]
     pub fluid_volume: f64,
+    /// Fluid particles nearer a wall line than dx/4.
+    pub near_wall: usize,
+    /// Smallest fluid-wall distance this step (negative: behind the wall line).
+    #[serde(serialize_with = "real")]
+    pub min_wall_distance: f64,
 }
 
 impl StepRow {
@@ -63,6 +68,8 @@ impl StepRow {
             max_div: st.max_div,
             max_speed: st.max_speed,
             fluid_volume: st.fluid_volume,
+            near_wall: st.near_wall,
+            min_wall_distance: st.min_wall_distance,
         }
     }
 }
@@ -392,7 +399,7 @@ mod tests {
             header_of::<StepRow>().unwrap().join(","),
             "step,t,dt,particles,fluid_particles,free_surface,viscous_u_iters,\
              viscous_u_residual,viscous_v_iters,viscous_v_residual,pressure_iters,\
-             pressure_residual,max_div,max_speed,fluid_volume"
+             pressure_residual,max_div,max_speed,fluid_volume,near_wall,min_wall_distance"
         );
         assert_eq!(
             header_of::<TimingRow>().unwrap().join(","),
