@@ -1,11 +1,12 @@
 //! The `isph` binary end to end on a tiny case (about 300 particles, 10 steps): outputs,
 //! refusal to overwrite a run, exit codes and messages for bad case files and divergence,
 //! log levels; forces.csv and the body measures of summary.json on a tiny channel past a
-//! cylinder. Checkpoints and `--resume` are in tests/resume.rs.
+//! cylinder; `validate --report-only` redrawing the committed reports under paper/.
+//! Checkpoints and `--resume` are in tests/resume.rs.
 
 mod common;
 
-use common::{arg, assert_exit, case_file, isph, isph_env, stderr, temp_dir, tiny_tank};
+use common::{arg, assert_exit, case_file, isph, isph_env, read_csv, stderr, temp_dir, tiny_tank};
 use isph::testing::Channel;
 use std::fs;
 use std::path::Path;
@@ -17,7 +18,7 @@ fn tiny() -> String {
 
 const STEPS_HEADER: &str = "step,t,dt,particles,fluid_particles,free_surface,viscous_u_iters,\
 viscous_u_residual,viscous_v_iters,viscous_v_residual,pressure_iters,pressure_residual,\
-max_div,max_speed,fluid_volume";
+max_div,max_speed,fluid_volume,near_wall,min_wall_distance";
 
 fn summary(out: &Path) -> serde_json::Value {
     let text = fs::read_to_string(out.join("summary.json")).unwrap();
@@ -54,20 +55,24 @@ fn run_writes_every_output() {
     assert!(resolved.contains("max_steps = 10"), "{resolved}");
 
     // steps.csv: the header and one row per step.
-    let csv = fs::read_to_string(out.join("steps.csv")).unwrap();
-    let mut lines = csv.lines();
-    assert_eq!(lines.next(), Some(STEPS_HEADER));
-    let rows: Vec<Vec<f64>> = lines
-        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
-        .collect();
+    let (header, rows) = read_csv(&out.join("steps.csv"));
+    assert_eq!(header.join(","), STEPS_HEADER);
     assert_eq!(rows.len(), 10);
     for (k, row) in rows.iter().enumerate() {
-        assert_eq!(row.len(), 15);
+        assert_eq!(row.len(), 17);
         assert_eq!(row[0], (k + 1) as f64, "step column");
         assert!(row[2] > 0.0, "dt > 0");
         assert_eq!(row[4], 96.0, "fluid particles");
         assert!(row[3] > row[4], "walls counted in particles");
         assert!(row[10] >= 1.0, "pressure iterations");
+        // A tank at rest: fluid laid half a spacing (0.025) off the walls stays clear of
+        // a quarter spacing, and the nearest is within a spacing of the wall line.
+        assert_eq!(row[15], 0.0, "fluid particles nearer a wall than dx/4");
+        assert!(
+            row[16] > 0.0125 && row[16] < 0.05,
+            "min wall distance {}",
+            row[16]
+        );
     }
 
     // Frames: t = 0, every 0.03 of simulated time, the end; all listed and present.
@@ -221,6 +226,99 @@ fn bad_validate_options_exit_2_naming_the_option() {
         assert!(!out.exists(), "nothing written for a bad option");
     }
     fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The validation studies recorded under paper/ (report.md and figures from results.json).
+const STUDIES: [&str; 5] = [
+    "cylinder-steady",
+    "cylinder-steady-dx0.2",
+    "cylinder-steady-short",
+    "cylinder-steady-short-dx0.2",
+    "cylinder-steady-short-h40",
+];
+
+/// Copies of the studies' results.json, and nothing else, in `root/paper/`: a fresh clone's
+/// records with nothing beside them (no FV reference file, no figures, no report).
+fn study_records(root: &Path) {
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    for study in STUDIES {
+        let dir = root.join("paper").join(study);
+        fs::create_dir_all(&dir).unwrap();
+        let from = repo.join("paper").join(study).join("results.json");
+        fs::copy(&from, dir.join("results.json")).unwrap();
+    }
+}
+
+/// `isph validate cylinder-steady --report-only` redraws every committed report byte for
+/// byte from its results.json alone: the FV reference is built into the binary, and the
+/// compared studies (the resolution table) are the ones results.json records.
+#[test]
+fn report_only_reproduces_the_committed_reports() {
+    let root = temp_dir("report-only");
+    study_records(&root);
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    for study in STUDIES {
+        let out = format!("paper/{study}");
+        let o = isph(
+            &[
+                "validate",
+                "cylinder-steady",
+                "--report-only",
+                "--out",
+                &out,
+            ],
+            &root,
+        );
+        assert_exit(&o, 0);
+        let committed = fs::read_to_string(repo.join(&out).join("report.md")).unwrap();
+        let redrawn = fs::read_to_string(root.join(&out).join("report.md")).unwrap();
+        assert_eq!(
+            redrawn, committed,
+            "{out}/report.md differs from the committed one"
+        );
+        for figure in ["cp_re40.png", "u_profile_x2.png", "cd_history.png"] {
+            let same = fs::read(repo.join(&out).join(figure)).unwrap()
+                == fs::read(root.join(&out).join(figure)).unwrap();
+            assert!(same, "{out}/{figure} differs from the committed one");
+        }
+    }
+    fs::remove_dir_all(&root).unwrap();
+}
+
+/// A compared study that cannot be read is an error naming it, and no report is written
+/// (never a report silently without its table); so is a reference file that cannot be read.
+#[test]
+fn report_only_refuses_a_missing_comparison() {
+    let root = temp_dir("report-only-missing");
+    study_records(&root);
+    fs::remove_dir_all(root.join("paper/cylinder-steady-short-h40")).unwrap();
+    let args = ["validate", "cylinder-steady", "--report-only"];
+    let o = isph(
+        &[&args[..], &["--out", "paper/cylinder-steady"]].concat(),
+        &root,
+    );
+    assert_exit(&o, 3);
+    let err = stderr(&o);
+    assert!(
+        err.contains("--compare paper/cylinder-steady-short-h40"),
+        "{err}"
+    );
+    assert!(!root.join("paper/cylinder-steady/report.md").exists());
+    let o = isph(
+        &[
+            &args[..],
+            &["--out", "paper/cylinder-steady-short-dx0.2"],
+            &["--reference", "none.json"],
+        ]
+        .concat(),
+        &root,
+    );
+    assert_exit(&o, 3);
+    assert!(stderr(&o).contains("none.json"), "{}", stderr(&o));
+    assert!(!root
+        .join("paper/cylinder-steady-short-dx0.2/report.md")
+        .exists());
+    fs::remove_dir_all(&root).unwrap();
 }
 
 #[test]
@@ -454,18 +552,13 @@ fn bodies_write_forces_and_summary_measures() {
     assert_exit(&o, 0);
     let err = stderr(&o);
 
-    let text = fs::read_to_string(out.join("forces.csv")).unwrap();
-    let mut lines = text.lines();
-    assert_eq!(lines.next(), Some("t,cd,cl,cd_p,cd_v,cl_p,cl_v"));
-    let rows: Vec<Vec<f64>> = lines
-        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
-        .collect();
-    assert_eq!(rows.len(), 6, "{text}");
-    let steps = fs::read_to_string(out.join("steps.csv")).unwrap();
-    let step_t: Vec<f64> = steps
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').nth(1).unwrap().parse().unwrap())
+    let (header, rows) = read_csv(&out.join("forces.csv"));
+    assert_eq!(header.join(","), "t,cd,cl,cd_p,cd_v,cl_p,cl_v");
+    assert_eq!(rows.len(), 6, "{rows:?}");
+    let step_t: Vec<f64> = read_csv(&out.join("steps.csv"))
+        .1
+        .iter()
+        .map(|r| r[1])
         .collect();
     for (row, t) in rows.iter().zip(&step_t) {
         assert_eq!(row.len(), 7);
@@ -482,7 +575,7 @@ fn bodies_write_forces_and_summary_measures() {
         .unwrap_or_else(|| panic!("{err}"));
     assert!(
         line.contains(&format!("Cd {:.4}", rows[1][1])),
-        "{line}\n{text}"
+        "{line}\n{rows:?}"
     );
 
     let s = summary(&out);
@@ -534,4 +627,130 @@ fn demo_case_is_valid() {
         .map(|r| (r.x[1] - r.x[0]) * (r.y[1] - r.y[0]))
         .sum();
     assert!(fluid / case.resolution.dx.powi(2) <= 20_000.0 && case.time.t_end <= 20.0);
+}
+
+// `isph validate dam-break` end to end on a coarse, short study (dx = 0.1 and 0.05, the
+// column 10 and 20 particles wide, to t = 0.75): the report, results.json, figures and
+// pictures are written; `--report-only` redraws the same report; bad options exit 2.
+
+#[test]
+fn dam_break_study_writes_report_and_redraws_it() {
+    let dir = temp_dir("dam-break");
+    let out = dir.join("report");
+    let o = isph(
+        &[
+            "validate",
+            "dam-break",
+            "--dx",
+            "0.1",
+            "--dx",
+            "0.05",
+            "--t-end",
+            "0.75",
+            "--out",
+            arg(&out),
+            "--quiet",
+        ],
+        &dir,
+    );
+    let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
+    // Exit 0 when both ran to t_end, 3 when one stopped early; the report is written
+    // either way and says which.
+    let code = o.status.code();
+    assert!(matches!(code, Some(0) | Some(3)), "{}", stderr(&o));
+    assert!(stdout.contains("report: "), "{stdout}");
+    for f in [
+        "report.md",
+        "results.json",
+        "front.png",
+        "height.png",
+        "volume.png",
+    ] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    let md = fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("## Pass criteria (issue 8)"), "{md}");
+    assert!(md.contains("fronts at dx = 0.1 and 0.05 within 3%"), "{md}");
+    assert!(md.contains("no particle escaping (dx = 0.05)"), "{md}");
+    assert!(
+        md.contains(
+            "| T | Martin & Moyce | isph dx = 0.1 | difference | isph dx = 0.05 | difference |"
+        ),
+        "{md}"
+    );
+    assert!(
+        md.contains("validate dam-break --dx 0.1 --dx 0.05 --t-end 0.75"),
+        "{md}"
+    );
+    // The first point of the experiment (T = 0.832, t = 0.588) is reached by both runs
+    // (the case runs to about t = 0.65 before the free-surface physics fix).
+    let row = md
+        .lines()
+        .find(|l| l.starts_with("| 0.832 | 1.217 |"))
+        .unwrap();
+    assert!(!row.contains(" - |"), "{row}");
+    // T = 1 is due at t = 0.707: a picture at dx = 0.1 is drawn if the run got there.
+    let v: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    let runs = v.as_array().unwrap();
+    assert_eq!(runs.len(), 2);
+    assert_eq!(runs[0]["dx"], 0.1);
+    for r in runs {
+        // At t = 0 the front is the column's width and the height its height.
+        let s0 = &r["samples"][0];
+        assert!((s0["front"].as_f64().unwrap() - 1.0).abs() < 1e-9, "{s0}");
+        assert!((s0["height"].as_f64().unwrap() - 2.0).abs() < 1e-9, "{s0}");
+        for (t, file) in r["pictures"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| (p[0].as_f64().unwrap(), p[1].as_str().unwrap()))
+        {
+            assert!(t >= 1.0 && out.join(file).exists(), "{file}");
+        }
+    }
+    // --report-only redraws the same report from results.json.
+    fs::remove_file(out.join("report.md")).unwrap();
+    let o = isph(
+        &["validate", "dam-break", "--report-only", "--out", arg(&out)],
+        &dir,
+    );
+    // The same exit status: 3 when a run of the study stopped early.
+    assert_eq!(o.status.code(), code, "{}", stderr(&o));
+    assert_eq!(fs::read_to_string(out.join("report.md")).unwrap(), md);
+    fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn dam_break_bad_options_exit_2_writing_nothing() {
+    let dir = temp_dir("dam-break-bad");
+    let out = dir.join("report");
+    for (flag, value, allowed) in [
+        ("--dx", "0.2", "must be in (0, 0.1]"),
+        ("--dx", "0.03", "must divide the column width 1"),
+        ("--t-end", "0", "must be a positive number"),
+    ] {
+        let o = isph(
+            &["validate", "dam-break", flag, value, "--out", arg(&out)],
+            &dir,
+        );
+        assert_exit(&o, 2);
+        let err = stderr(&o);
+        assert!(err.contains(&format!("`{flag}` = {value}")), "{err}");
+        assert!(err.contains(allowed), "{err}");
+        assert!(!out.exists(), "nothing written for a bad option");
+    }
+    // A cylinder-steady option is refused, not ignored.
+    let o = isph(
+        &["validate", "dam-break", "--cfl", "0.1", "--out", arg(&out)],
+        &dir,
+    );
+    assert_exit(&o, 2);
+    assert!(
+        stderr(&o).contains("`--cfl` is an option of cylinder-steady"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!out.exists());
+    fs::remove_dir_all(&dir).unwrap();
 }

@@ -84,7 +84,7 @@ pub struct State<'a> {
 /// Step statistics over the fluid particles, a reduction: `of` one particle, `combine`
 /// two partial results (associative; the CPU folds in index order, so the sums are
 /// those of a serial loop).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepTotals {
     /// Fluid particles on the free surface.
     pub free_surface: usize,
@@ -92,15 +92,35 @@ pub struct StepTotals {
     pub fluid_volume: f64,
     /// max |u| over fluid particles.
     pub max_speed: f64,
+    /// Fluid particles nearer a wall line than dx/4
+    /// (`diagnostics::wall_distance`).
+    pub near_wall: usize,
+    /// Smallest fluid-wall distance (infinite without a wall in reach).
+    pub min_wall_distance: f64,
+}
+
+impl Default for StepTotals {
+    /// The identity of `combine`.
+    fn default() -> Self {
+        StepTotals {
+            free_surface: 0,
+            fluid_volume: 0.0,
+            max_speed: 0.0,
+            near_wall: 0,
+            min_wall_distance: f64::INFINITY,
+        }
+    }
 }
 
 impl StepTotals {
-    /// The contribution of fluid particle `i`.
+    /// The contribution of fluid particle `i` (its wall distance is the CPU
+    /// backend's `wall_proximity`, another reduction of the same kind).
     pub fn of(p: &Particles, i: usize) -> StepTotals {
         StepTotals {
             free_surface: p.is_free_surface(i) as usize,
             fluid_volume: p.vol[i],
             max_speed: (p.u[i] * p.u[i] + p.v[i] * p.v[i]).sqrt(),
+            ..StepTotals::default()
         }
     }
 
@@ -109,6 +129,8 @@ impl StepTotals {
             free_surface: self.free_surface + o.free_surface,
             fluid_volume: self.fluid_volume + o.fluid_volume,
             max_speed: self.max_speed.max(o.max_speed),
+            near_wall: self.near_wall + o.near_wall,
+            min_wall_distance: self.min_wall_distance.min(o.min_wall_distance),
         }
     }
 }
@@ -156,7 +178,7 @@ pub trait Backend {
     fn shifting(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>);
     /// Kind changes at the open boundaries (section 2.3, Fig. 1).
     fn open_boundary_transfer(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) -> Transfers;
-    /// Positions finite and fluid inside the domain.
+    /// Positions finite and fluid inside the domain (and outside the bodies).
     fn check_positions(
         &mut self,
         s: &mut State<'_>,

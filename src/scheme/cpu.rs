@@ -9,6 +9,7 @@ use super::pressure::{self, Near, PressureVectors, PressureWork};
 use super::shifting::{self, GhostSet, Ghosts};
 use super::{boundary, free_surface, StepError};
 use crate::config::OutletPressure;
+use crate::diagnostics::wall_distance;
 use crate::linalg::{BicgstabWorkspace, SolveStats};
 use crate::neighbours::{self, CellGrid};
 use crate::operators;
@@ -191,12 +192,19 @@ impl Backend for CpuBackend {
         check_inside(p, ctx)
     }
 
-    fn statistics(&mut self, s: &mut State<'_>, _: &StepContext<'_>) -> StepTotals {
+    fn statistics(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) -> StepTotals {
         let p = &*s.particles;
-        (0..p.len())
+        let totals = (0..p.len())
             .filter(|&i| p.kind[i] == Kind::Fluid)
             .map(|i| StepTotals::of(p, i))
-            .fold(StepTotals::default(), StepTotals::combine)
+            .fold(StepTotals::default(), StepTotals::combine);
+        // The grid of this step's x* still finds the walls: they are at rest.
+        let near = wall_distance::wall_proximity(p, s.grid, ctx.period, 0.25 * ctx.params.dx);
+        StepTotals {
+            near_wall: near.near,
+            min_wall_distance: near.min_distance,
+            ..totals
+        }
     }
 }
 
@@ -279,15 +287,30 @@ fn check_inside(p: &Particles, ctx: &StepContext<'_>) -> Result<(), StepError> {
         if p.kind[i] != Kind::Fluid {
             continue;
         }
-        let out_x = !period.periodic_x && (p.x[i] < d.x[0] - e || p.x[i] > d.x[1] + e);
-        let out_y = !period.periodic_y && (p.y[i] < d.y[0] - e || p.y[i] > d.y[1] + e);
-        if out_x || out_y {
-            return Err(StepError::Escaped {
-                particle: p.id[i] as usize,
-                x: p.x[i],
-                y: p.y[i],
-            });
-        }
+        let (px, py) = (!period.periodic_x, !period.periodic_y);
+        let side = [
+            (px && p.x[i] < d.x[0] - e, "left", d.left),
+            (px && p.x[i] > d.x[1] + e, "right", d.right),
+            (py && p.y[i] < d.y[0] - e, "bottom", d.bottom),
+            (py && p.y[i] > d.y[1] + e, "top", d.top),
+        ];
+        // Inside a body by more than the slack: through its surface.
+        let body = ctx.case.bodies.iter().position(|b| {
+            let crate::config::Body::Circle { centre, diameter } = *b;
+            (p.x[i] - centre[0]).hypot(p.y[i] - centre[1]) < 0.5 * diameter - e
+        });
+        let wall = match (side.iter().find(|s| s.0), body) {
+            (Some((_, s, crate::config::Side::Wall)), _) => format!("{s} wall"),
+            (Some((_, s, kind)), _) => format!("{s} side ({kind:?})"),
+            (None, Some(b)) => format!("surface of body {}", b + 1),
+            (None, None) => continue,
+        };
+        return Err(StepError::Escaped {
+            particle: p.id[i] as usize,
+            x: p.x[i],
+            y: p.y[i],
+            wall,
+        });
     }
     Ok(())
 }

@@ -52,6 +52,10 @@ pub struct StepStats {
     pub max_speed: f64,
     pub free_surface: usize,
     pub fluid_volume: f64,
+    /// Fluid particles nearer a wall line than dx/4, and the smallest fluid-wall distance
+    /// (src/diagnostics/wall_distance.rs).
+    pub near_wall: usize,
+    pub min_wall_distance: f64,
     /// Wall-clock seconds spent in each stage of this step.
     pub seconds: StageSeconds,
 }
@@ -108,8 +112,14 @@ pub enum StepError {
         stage: &'static str,
         message: String,
     },
-    /// A fluid particle left the domain.
-    Escaped { particle: usize, x: f64, y: f64 },
+    /// A fluid particle left the domain through `wall`: the left, right, bottom or top
+    /// wall, another kind of side ("top side (Open)"), or the surface of body N.
+    Escaped {
+        particle: usize,
+        x: f64,
+        y: f64,
+        wall: String,
+    },
     /// The CFL/force time step fell below DT_COLLAPSE of the first step's.
     TimeStepCollapsed { dt: f64, initial: f64 },
 }
@@ -131,9 +141,9 @@ impl std::fmt::Display for StepError {
             StepError::Preconditioner { stage, message } => {
                 write!(f, "preconditioner for `{stage}` failed: {message}")
             }
-            StepError::Escaped { particle, x, y } => write!(
+            StepError::Escaped { particle, x, y, wall } => write!(
                 f,
-                "fluid particle {particle} left the domain at ({x:.6}, {y:.6})"
+                "fluid particle {particle} left the domain through the {wall} at ({x:.6}, {y:.6})"
             ),
             StepError::TimeStepCollapsed { dt, initial } => write!(
                 f,
@@ -354,6 +364,8 @@ impl Simulation {
         self.t += dt;
         self.step += 1;
         Ok(StepStats {
+            near_wall: totals.near_wall,
+            min_wall_distance: totals.min_wall_distance,
             step: self.step,
             t: self.t,
             dt,
