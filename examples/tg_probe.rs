@@ -65,7 +65,7 @@ fn main() {
         }
         let err = (st.max_speed - decay).abs() / decay;
         let loc = if std::env::var("LOC").is_ok() {
-            sim.refresh_neighbours(false);
+            sim.refresh_neighbours(isph::scheme::Order::Keep);
             let p = &sim.particles;
             let mut d = vec![0.0; p.len()];
             isph::operators::divergence(&p.u, &p.v, &p.vol, &sim.lists, &sim.geo, &mut d);

@@ -96,39 +96,47 @@ const VALIDATE_EXAMPLES: &str = "Examples:
                                                 # a small domain (blockage 5%), a minute
   isph validate cylinder-steady --dx 0.2 --compare paper/cylinder-steady
                                                 # beside the dx = 0.1 study
-  isph validate cylinder-steady --report-only   # redraw report.md and figures from results.json
+  isph validate cylinder-steady --report-only   # redraw report.md and figures from results.json,
+                                                # with the --compare studies it records (run
+                                                # from the repository root)
+  isph validate dam-break                       # dx = 0.02 and 0.01 to t = 8 -> paper/dam-break/
+  isph validate dam-break --dx 0.05 --dx 0.04 --t-end 1 --out /tmp/db   # a quick look
 
 Studies:
   cylinder-steady   steady flow past a cylinder at Re = 34 and 40 (paper section 3.2):
                     Cd, wake length, separation angle, Cp(theta), u(y) at x = 2, against
-                    the literature bands and ../shared/reference/re40-reference.json";
+                    the literature bands and the finite-volume reference
+                    (validation/reference/, built in)
+  dam-break         collapse of a water column 1 wide and 2 high (Re 4.27e4): front,
+                    column height, volume and pictures against Martin & Moyce (1952)";
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 enum Study {
     /// Steady flow past a cylinder at Re = 34 and 40.
     CylinderSteady,
+    /// Collapse of a water column (dam break) against Martin & Moyce (1952).
+    DamBreak,
 }
 
 #[derive(Debug, Args)]
 struct ValidateArgs {
     /// Which study.
     study: Study,
-    /// Particle spacing dx/D.
-    #[arg(long, default_value_t = 0.1)]
-    dx: f64,
-    /// Longest simulated time; each run stops earlier once its drag is steady.
-    #[arg(long, default_value_t = 60.0)]
-    t_end: f64,
+    /// Particle spacing dx/D [default: 0.1]; dam-break: repeatable or comma-separated,
+    /// one run each [default: 0.02, 0.01].
+    #[arg(long, value_delimiter = ',')]
+    dx: Vec<f64>,
+    /// Longest simulated time [default: 60, each run stopping earlier once its drag is
+    /// steady; dam-break: 8].
+    #[arg(long)]
+    t_end: Option<f64>,
     /// Report directory [default: paper/<study>].
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
-    /// Reference data (the finite-volume Re = 40 solution).
-    #[arg(
-        long,
-        value_name = "FILE",
-        default_value = "../shared/reference/re40-reference.json"
-    )]
-    reference: PathBuf,
+    /// Finite-volume Re = 40 reference in the layout of re40-reference.json [default: the
+    /// copy built in, validation/reference/re40-reference.json].
+    #[arg(long, value_name = "FILE")]
+    reference: Option<PathBuf>,
     /// No progress lines.
     #[arg(short, long)]
     quiet: bool,
@@ -151,7 +159,8 @@ struct ValidateArgs {
     #[arg(long, value_name = "L")]
     downstream: Option<f64>,
     /// An earlier study's directory (with results.json) to tabulate beside this one, to
-    /// show how the numbers move with resolution or domain; repeatable.
+    /// show how the numbers move with resolution or domain; repeatable. Recorded in
+    /// results.json; with --report-only, replaces the studies recorded there.
     #[arg(long, value_name = "DIR")]
     compare: Vec<PathBuf>,
 }
@@ -199,11 +208,19 @@ fn main() -> ExitCode {
 
 /// `isph validate STUDY`: run it and write the report.
 fn validate(args: ValidateArgs) -> ExitCode {
-    if !(args.dx > 0.0 && args.dx <= 0.5) {
-        eprintln!(
-            "error: `--dx` = {}: must be in (0, 0.5] (particle spacing in diameters)",
-            args.dx
-        );
+    if let Study::DamBreak = args.study {
+        return validate_dam_break(args);
+    }
+    let dx = match args.dx.as_slice() {
+        [] => 0.1,
+        [dx] => *dx,
+        _ => {
+            eprintln!("error: `--dx`: cylinder-steady takes one spacing");
+            return ExitCode::from(2);
+        }
+    };
+    if !(dx > 0.0 && dx <= 0.5) {
+        eprintln!("error: `--dx` = {dx}: must be in (0, 0.5] (particle spacing in diameters)");
         return ExitCode::from(2);
     }
     if let Some(h) = args.height {
@@ -235,13 +252,12 @@ fn validate(args: ValidateArgs) -> ExitCode {
             }
         }
     }
-    let Study::CylinderSteady = args.study;
     let out = args
         .out
         .unwrap_or_else(|| PathBuf::from("paper/cylinder-steady"));
     let opts = isph::validate::Options {
-        dx: args.dx,
-        t_end: args.t_end,
+        dx,
+        t_end: args.t_end.unwrap_or(60.0),
         out: out.clone(),
         quiet: args.quiet,
         height: args.height,
@@ -251,9 +267,9 @@ fn validate(args: ValidateArgs) -> ExitCode {
         compare: args.compare.clone(),
     };
     let done = if args.report_only {
-        isph::validate::report_only(&out, &args.reference, &args.compare)
+        isph::validate::report_only(&out, args.reference.as_deref(), &args.compare)
     } else {
-        isph::validate::cylinder_steady(&opts, &args.reference)
+        isph::validate::cylinder_steady(&opts, args.reference.as_deref())
     };
     match done {
         Ok(results) => {
@@ -273,6 +289,82 @@ fn validate(args: ValidateArgs) -> ExitCode {
             }
             println!("report: {}", out.join("report.md").display());
             ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(3)
+        }
+    }
+}
+
+/// `isph validate dam-break`: run (or with --report-only redraw) and write the report;
+/// exit 3 when a run stopped early (the report is written all the same).
+fn validate_dam_break(args: ValidateArgs) -> ExitCode {
+    use isph::validate_dam_break as db;
+    for (name, given) in [
+        ("--height", args.height.is_some()),
+        ("--cfl", args.cfl.is_some()),
+        ("--upstream", args.upstream.is_some()),
+        ("--downstream", args.downstream.is_some()),
+        ("--compare", !args.compare.is_empty()),
+    ] {
+        if given {
+            eprintln!("error: `{name}` is an option of cylinder-steady, not of dam-break");
+            return ExitCode::from(2);
+        }
+    }
+    let dx = if args.dx.is_empty() {
+        db::DEFAULT_DX.to_vec()
+    } else {
+        args.dx.clone()
+    };
+    for &d in &dx {
+        if !(d > 0.0 && d <= 0.1) {
+            eprintln!(
+                "error: `--dx` = {d}: must be in (0, 0.1] (particle spacing over the column width; at least 10 across)"
+            );
+            return ExitCode::from(2);
+        }
+        // The column (1 wide, 2 high) is laid in whole particles.
+        if ((1.0 / d) - (1.0 / d).round()).abs() > 1e-6 {
+            eprintln!(
+                "error: `--dx` = {d}: must divide the column width 1 (e.g. 0.05, 0.02, 0.01), else the column laid is not 1 wide"
+            );
+            return ExitCode::from(2);
+        }
+    }
+    let t_end = args.t_end.unwrap_or(8.0);
+    if !(t_end > 0.0 && t_end.is_finite()) {
+        eprintln!("error: `--t-end` = {t_end}: must be a positive number");
+        return ExitCode::from(2);
+    }
+    let out = args.out.unwrap_or_else(|| PathBuf::from("paper/dam-break"));
+    let done = if args.report_only {
+        db::report_only(&out)
+    } else {
+        db::dam_break(&db::Options {
+            dx,
+            t_end,
+            out: out.clone(),
+            quiet: args.quiet,
+        })
+    };
+    match done {
+        Ok(runs) => {
+            for c in db::criteria(&runs, &db::reference()[0]) {
+                println!(
+                    "{} {}: {}",
+                    if c.pass { "PASS" } else { "FAIL" },
+                    c.name,
+                    c.value
+                );
+            }
+            println!("report: {}", out.join("report.md").display());
+            if runs.iter().any(|r| r.failure.is_some()) {
+                ExitCode::from(3)
+            } else {
+                ExitCode::SUCCESS
+            }
         }
         Err(e) => {
             eprintln!("error: {e}");

@@ -88,7 +88,6 @@ impl Particles {
     }
 
     /// Append one particle; returns its index.
-    #[allow(clippy::too_many_arguments)]
     pub fn push(&mut self, kind: Kind, x: f64, y: f64, vol: f64, h: f64) -> usize {
         let i = self.x.len();
         self.x.push(x);
@@ -112,31 +111,45 @@ impl Particles {
     /// Permute every array so that new index k holds old particle `order[k]`;
     /// links are remapped to the new indices.
     pub fn reorder(&mut self, order: &[u32]) {
+        self.reorder_with(order, &mut ReorderScratch::default());
+    }
+
+    /// As [`Particles::reorder`], permuting through the buffers of `scratch` (each
+    /// array swaps storage with its buffer: no allocation once they hold n entries).
+    pub fn reorder_with(&mut self, order: &[u32], scratch: &mut ReorderScratch) {
         let n = self.len();
         assert_eq!(order.len(), n);
-        let mut inverse = vec![0u32; n];
+        let ReorderScratch {
+            inverse,
+            f64s,
+            kinds,
+            u32s,
+        } = scratch;
+        inverse.clear();
+        inverse.resize(n, 0);
         for (k, &o) in order.iter().enumerate() {
             inverse[o as usize] = k as u32;
         }
-        fn perm<T: Copy>(v: &mut Vec<T>, order: &[u32]) {
-            let new: Vec<T> = order.iter().map(|&o| v[o as usize]).collect();
-            *v = new;
+        fn perm<T: Copy>(v: &mut Vec<T>, order: &[u32], tmp: &mut Vec<T>) {
+            tmp.clear();
+            tmp.extend(order.iter().map(|&o| v[o as usize]));
+            std::mem::swap(v, tmp);
         }
-        perm(&mut self.x, order);
-        perm(&mut self.y, order);
-        perm(&mut self.u, order);
-        perm(&mut self.v, order);
-        perm(&mut self.p, order);
-        perm(&mut self.vol, order);
-        perm(&mut self.h, order);
-        perm(&mut self.kind, order);
-        perm(&mut self.colour, order);
-        perm(&mut self.link, order);
-        perm(&mut self.nx, order);
-        perm(&mut self.ny, order);
-        perm(&mut self.wall_dist, order);
-        perm(&mut self.id, order);
-        perm(&mut self.lane, order);
+        perm(&mut self.x, order, f64s);
+        perm(&mut self.y, order, f64s);
+        perm(&mut self.u, order, f64s);
+        perm(&mut self.v, order, f64s);
+        perm(&mut self.p, order, f64s);
+        perm(&mut self.vol, order, f64s);
+        perm(&mut self.h, order, f64s);
+        perm(&mut self.kind, order, kinds);
+        perm(&mut self.colour, order, f64s);
+        perm(&mut self.link, order, u32s);
+        perm(&mut self.nx, order, f64s);
+        perm(&mut self.ny, order, f64s);
+        perm(&mut self.wall_dist, order, f64s);
+        perm(&mut self.id, order, u32s);
+        perm(&mut self.lane, order, u32s);
         for l in self.link.iter_mut() {
             if *l != NO_LINK {
                 *l = inverse[*l as usize];
@@ -211,6 +224,34 @@ impl Periodicity {
 mod tests {
     use super::*;
 
+    /// Reordering through a used scratch gives the same store as a fresh reorder: the
+    /// buffers swapped in carry nothing over (sizes 7, then 5, then 7 again).
+    #[test]
+    fn reorder_with_reused_scratch_equals_reorder() {
+        let make = |n: usize| {
+            let mut p = Particles::default();
+            for k in 0..n {
+                p.push(Kind::Fluid, k as f64, 2.0 * k as f64, 1.0 + k as f64, 0.5);
+                p.u[k] = -(k as f64);
+            }
+            p.kind[1] = Kind::WallDummy;
+            p.link[1] = 0;
+            p
+        };
+        let mut scratch = ReorderScratch::default();
+        for (n, order) in [
+            (7, vec![6, 0, 5, 1, 4, 2, 3]),
+            (5, vec![4, 2, 0, 1, 3]),
+            (7, vec![1, 0, 3, 2, 5, 4, 6]),
+        ] {
+            let (mut a, mut b) = (make(n), make(n));
+            a.reorder(&order);
+            b.reorder_with(&order, &mut scratch);
+            assert_eq!((a.x, a.y, a.u, a.vol), (b.x, b.y, b.u, b.vol));
+            assert_eq!((a.kind, a.link, a.id), (b.kind, b.link, b.id));
+        }
+    }
+
     /// Reordering permutes every array together and remaps links to the new indices.
     #[test]
     fn reorder_keeps_links_pointing_at_the_same_particle() {
@@ -244,4 +285,13 @@ mod tests {
         d.wrap(&mut x, &mut y);
         assert!((x - 0.25).abs() < 1e-15 && y == 3.0);
     }
+}
+
+/// Buffers of [`Particles::reorder_with`], one per element type.
+#[derive(Debug, Clone, Default)]
+pub struct ReorderScratch {
+    inverse: Vec<u32>,
+    f64s: Vec<f64>,
+    kinds: Vec<Kind>,
+    u32s: Vec<u32>,
 }

@@ -6,7 +6,7 @@ use isph::neighbours::{self, CellGrid, NeighbourLists};
 use isph::operators::{self, Geometry};
 use isph::particles::{Kind, Particles, Periodicity};
 use isph::scheme::free_surface::{detect, Detection};
-use isph::scheme::shifting::{ghosts, shift_vectors, ShiftParams};
+use isph::scheme::shifting::{ghosts, shift_vectors, Ghosts, ShiftParams};
 use std::collections::HashSet;
 
 const DX: f64 = 0.05;
@@ -45,7 +45,15 @@ fn detect_all(s: &mut Set) {
         radius: H,
         eigenvalue_threshold: 0.75,
     };
-    detect(&mut s.p, &s.lists, &s.geo, &det, H, &mut s.normal);
+    detect(
+        &mut s.p,
+        &s.lists,
+        &s.geo,
+        &det,
+        H,
+        &mut s.normal,
+        &mut Vec::new(),
+    );
 }
 
 /// Lattice sites (a, b) -> positions.
@@ -180,9 +188,13 @@ fn shifts(s: &Set) -> Vec<[f64; 2]> {
         &s.lists,
         &s.period,
         &s.normal,
-        (&gx, &gy, &gv),
-        &grid,
-        support,
+        &Ghosts {
+            x: &gx,
+            y: &gy,
+            vol: &gv,
+            grid: &grid,
+            support,
+        },
         &sp,
         &mut out,
     );

@@ -76,20 +76,18 @@
 //!
 //! # Scratch storage
 //!
-//! `apply` takes `&self` and the trait requires `Sync`, yet a cycle needs
-//! per-level vectors. They are allocated once in [`Amg::new`] and kept in a
-//! [`Mutex`] that `apply` locks once per cycle (uncontended: nanoseconds,
-//! against milliseconds for the cycle). Concurrent applications from several
-//! threads are therefore correct but serialised. Thread-local scratch would
-//! avoid that, but needs lazy per-thread allocation keyed to the hierarchy's
-//! sizes, and our solvers apply a preconditioner from one thread at a time.
-
-use std::borrow::Cow;
-use std::sync::{Mutex, MutexGuard};
+//! `apply` takes `&self`, yet a cycle needs per-level vectors. The caller
+//! owns them in a [`PreconditionerWorkspace`] (the solver's workspace holds
+//! one) and passes it to every `apply`: the first cycle sizes them to the
+//! hierarchy, later ones reuse them (a rebuilt hierarchy of no larger levels
+//! allocates nothing). No lock, and one hierarchy can be applied from several
+//! threads at once, each with its own workspace.
 
 use rayon::prelude::*;
 
-use super::{CsrMatrix, LinalgError, Preconditioner, PAR_CHUNK, PAR_THRESHOLD};
+use super::{
+    CsrMatrix, LinalgError, Preconditioner, PreconditionerWorkspace, PAR_CHUNK, PAR_THRESHOLD,
+};
 
 /// Marker for "no aggregate" / "column not seen".
 const NONE: u32 = u32::MAX;
@@ -246,23 +244,24 @@ struct Csr32 {
 }
 
 impl Csr32 {
-    /// Rounds `a` to single precision (in parallel for large matrices).
-    fn from_view(a: View<'_>) -> Self {
-        let values = if a.values.len() > PAR_THRESHOLD {
+    /// Rounds `a` to single precision (in parallel for large matrices), into
+    /// this matrix's storage.
+    fn assign(&mut self, a: View<'_>) {
+        if a.values.len() > PAR_THRESHOLD {
             a.values
                 .par_iter()
                 .with_min_len(PAR_CHUNK)
                 .map(|&v| v as f32)
-                .collect()
+                .collect_into_vec(&mut self.values);
         } else {
-            a.values.iter().map(|&v| v as f32).collect()
-        };
-        Csr32 {
-            nrows: a.nrows,
-            row_ptr: a.row_ptr.to_vec(),
-            col_idx: a.col_idx.to_vec(),
-            values,
+            self.values.clear();
+            self.values.extend(a.values.iter().map(|&v| v as f32));
         }
+        self.nrows = a.nrows;
+        self.row_ptr.clear();
+        self.row_ptr.extend_from_slice(a.row_ptr);
+        self.col_idx.clear();
+        self.col_idx.extend_from_slice(a.col_idx);
     }
 
     fn nnz(&self) -> usize {
@@ -320,81 +319,126 @@ impl Csr32 {
     }
 }
 
-/// Concatenates per-block row data (row lengths, columns, values) into CSR.
-fn concat_blocks(
-    nrows: usize,
-    ncols: usize,
-    blocks: Vec<(Vec<usize>, Vec<u32>, Vec<f64>)>,
-) -> Sparse {
-    let nnz: usize = blocks.iter().map(|b| b.1.len()).sum();
-    let mut row_ptr = Vec::with_capacity(nrows + 1);
-    let mut col_idx = Vec::with_capacity(nnz);
-    let mut values = Vec::with_capacity(nnz);
-    row_ptr.push(0);
-    for (counts, cols, vals) in blocks {
-        for c in counts {
-            row_ptr.push(row_ptr[row_ptr.len() - 1] + c);
-        }
-        col_idx.extend_from_slice(&cols);
-        values.extend_from_slice(&vals);
-    }
-    debug_assert_eq!(row_ptr.len(), nrows + 1);
-    Sparse {
-        nrows,
-        ncols,
-        row_ptr,
-        col_idx,
-        values,
-    }
+/// Order of the columns within each row built by [`build_rows`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Columns {
+    Sorted,
+    /// In order of first appearance.
+    FirstSeen,
+}
+
+/// One block of rows of [`build_rows_into`]: row lengths, columns, values.
+#[derive(Debug, Clone, Default)]
+struct RowBlock {
+    counts: Vec<usize>,
+    cols: Vec<u32>,
+    vals: Vec<f64>,
+}
+
+/// A dense column marker and the entries of the row being built: one per
+/// thread of [`build_rows_into`] (all `NONE` between rows).
+#[derive(Debug, Default)]
+struct RowScratch {
+    marker: Vec<u32>,
+    acc: Vec<(u32, f64)>,
+}
+
+/// Storage of [`build_rows_into`], reused from call to call.
+#[derive(Debug, Default)]
+struct RowsWork {
+    blocks: Vec<RowBlock>,
+    /// One per rayon thread; a block locks that of the thread running it
+    /// (never contended: a row closure runs no parallel work).
+    scratch: Vec<std::sync::Mutex<RowScratch>>,
 }
 
 /// Builds a `nrows x ncols` matrix row by row in parallel blocks. `row(i,
 /// add)` calls `add(j, v)` for the entries of row `i` (duplicates summed);
-/// the columns of each row are sorted when `sort`, else in order of first
-/// appearance. Each task keeps a dense marker over the columns.
-fn build_rows<F>(nrows: usize, ncols: usize, sort: bool, row: F) -> Sparse
+/// the columns of each row are ordered as `sort` says. Each thread keeps a
+/// dense marker over the columns.
+fn build_rows<F>(nrows: usize, ncols: usize, sort: Columns, row: F) -> Sparse
 where
     F: Fn(usize, &mut dyn FnMut(u32, f64)) + Sync,
 {
-    let blocks: Vec<(Vec<usize>, Vec<u32>, Vec<f64>)> = (0..nrows.div_ceil(SETUP_BLOCK))
-        .into_par_iter()
-        .map_init(
-            || (vec![NONE; ncols], Vec::<(u32, f64)>::with_capacity(64)),
-            |(marker, acc), blk| {
-                let (s, e) = (blk * SETUP_BLOCK, ((blk + 1) * SETUP_BLOCK).min(nrows));
-                let mut counts = Vec::with_capacity(e - s);
-                let mut cols = Vec::with_capacity((e - s) * 16);
-                let mut vals = Vec::with_capacity((e - s) * 16);
-                for i in s..e {
-                    acc.clear();
-                    row(i, &mut |j, v| {
-                        let m = &mut marker[j as usize];
-                        if *m == NONE {
-                            *m = acc.len() as u32;
-                            acc.push((j, v));
-                        } else {
-                            acc[*m as usize].1 += v;
-                        }
-                    });
-                    for &(j, _) in acc.iter() {
-                        marker[j as usize] = NONE;
+    let mut out = Sparse::default();
+    build_rows_into(nrows, ncols, sort, row, &mut RowsWork::default(), &mut out);
+    out
+}
+
+/// As [`build_rows`], into `out`, with the storage of `work`.
+fn build_rows_into<F>(
+    nrows: usize,
+    ncols: usize,
+    sort: Columns,
+    row: F,
+    work: &mut RowsWork,
+    out: &mut Sparse,
+) where
+    F: Fn(usize, &mut dyn FnMut(u32, f64)) + Sync,
+{
+    let threads = rayon::current_num_threads().max(1);
+    work.scratch.resize_with(threads, Default::default);
+    for m in work.scratch.iter_mut() {
+        let m = m.get_mut().unwrap_or_else(|e| e.into_inner());
+        m.marker.clear();
+        m.marker.resize(ncols, NONE);
+    }
+    let scratch = &work.scratch;
+    work.blocks
+        .resize_with(nrows.div_ceil(SETUP_BLOCK), RowBlock::default);
+    work.blocks
+        .par_iter_mut()
+        .enumerate()
+        .for_each(|(blk, block)| {
+            let t = rayon::current_thread_index().unwrap_or(0) % threads;
+            let mut guard = scratch[t].lock().unwrap_or_else(|e| e.into_inner());
+            let RowScratch { marker, acc } = &mut *guard;
+            let (s, e) = (blk * SETUP_BLOCK, ((blk + 1) * SETUP_BLOCK).min(nrows));
+            let RowBlock { counts, cols, vals } = block;
+            counts.clear();
+            cols.clear();
+            vals.clear();
+            for i in s..e {
+                acc.clear();
+                row(i, &mut |j, v| {
+                    let m = &mut marker[j as usize];
+                    if *m == NONE {
+                        *m = acc.len() as u32;
+                        acc.push((j, v));
+                    } else {
+                        acc[*m as usize].1 += v;
                     }
-                    if sort {
-                        acc.sort_unstable_by_key(|e| e.0);
-                    }
-                    counts.push(acc.len());
-                    cols.extend(acc.iter().map(|e| e.0));
-                    vals.extend(acc.iter().map(|e| e.1));
+                });
+                for &(j, _) in acc.iter() {
+                    marker[j as usize] = NONE;
                 }
-                (counts, cols, vals)
-            },
-        )
-        .collect();
-    concat_blocks(nrows, ncols, blocks)
+                if sort == Columns::Sorted {
+                    acc.sort_unstable_by_key(|e| e.0);
+                }
+                counts.push(acc.len());
+                cols.extend(acc.iter().map(|e| e.0));
+                vals.extend(acc.iter().map(|e| e.1));
+            }
+        });
+    // Concatenate the blocks into CSR.
+    out.nrows = nrows;
+    out.ncols = ncols;
+    out.row_ptr.clear();
+    out.col_idx.clear();
+    out.values.clear();
+    out.row_ptr.push(0);
+    for b in &work.blocks {
+        for &c in &b.counts {
+            out.row_ptr.push(out.row_ptr[out.row_ptr.len() - 1] + c);
+        }
+        out.col_idx.extend_from_slice(&b.cols);
+        out.values.extend_from_slice(&b.vals);
+    }
+    debug_assert_eq!(out.row_ptr.len(), nrows + 1);
 }
 
 /// Sparse product `A B` (Gustavson, row by row).
-fn spgemm(a: View<'_>, b: View<'_>, sort: bool) -> Sparse {
+fn spgemm(a: View<'_>, b: View<'_>, sort: Columns) -> Sparse {
     assert_eq!(a.ncols, b.nrows, "spgemm: inner dimensions differ");
     build_rows(a.nrows, b.ncols, sort, |i, add| {
         let (ac, av) = a.row(i);
@@ -407,9 +451,12 @@ fn spgemm(a: View<'_>, b: View<'_>, sort: bool) -> Sparse {
     })
 }
 
-/// `A^T` (counting sort; the rows of the result come out sorted).
-fn transpose(a: View<'_>) -> Sparse {
-    let mut row_ptr = vec![0usize; a.ncols + 1];
+/// `A^T` (counting sort; the rows of the result come out sorted), into `t`;
+/// `next` is scratch.
+fn transpose_into(a: View<'_>, t: &mut Sparse, next: &mut Vec<usize>) {
+    let row_ptr = &mut t.row_ptr;
+    row_ptr.clear();
+    row_ptr.resize(a.ncols + 1, 0);
     for &c in a.col_idx {
         row_ptr[c as usize + 1] += 1;
     }
@@ -417,9 +464,10 @@ fn transpose(a: View<'_>) -> Sparse {
         row_ptr[j + 1] += row_ptr[j];
     }
     let nnz = a.col_idx.len();
-    let mut col_idx = vec![0u32; nnz];
-    let mut values = vec![0.0; nnz];
-    let mut next = row_ptr.clone();
+    let (col_idx, values) = (&mut t.col_idx, &mut t.values);
+    col_idx.resize(nnz, 0);
+    values.resize(nnz, 0.0);
+    next.clone_from(row_ptr);
     for i in 0..a.nrows {
         let (cols, vals) = a.row(i);
         for (&c, &v) in cols.iter().zip(vals) {
@@ -429,18 +477,15 @@ fn transpose(a: View<'_>) -> Sparse {
             *p += 1;
         }
     }
-    Sparse {
-        nrows: a.ncols,
-        ncols: a.nrows,
-        row_ptr,
-        col_idx,
-        values,
-    }
+    t.nrows = a.ncols;
+    t.ncols = a.nrows;
 }
 
 /// Square [`CsrMatrix`] from a square [`Sparse`] with sorted rows, inserting
-/// an explicit zero where a diagonal entry is missing.
-fn into_square(s: Sparse) -> CsrMatrix {
+/// an explicit zero where a diagonal entry is missing, into `out` (which keeps
+/// its storage unless a diagonal entry is missing, a case Galerkin products of
+/// matrices with a positive diagonal do not produce).
+fn square_into(s: &Sparse, out: &mut CsrMatrix) {
     assert_eq!(s.nrows, s.ncols);
     let n = s.nrows;
     let has_diag = |i: usize| {
@@ -449,7 +494,14 @@ fn into_square(s: Sparse) -> CsrMatrix {
             .is_ok()
     };
     if (0..n).all(has_diag) {
-        return CsrMatrix::new(n, s.row_ptr, s.col_idx, s.values);
+        let mut row_ptr = std::mem::take(&mut out.row_ptr);
+        let mut col_idx = std::mem::take(&mut out.col_idx);
+        let mut values = std::mem::take(&mut out.values);
+        row_ptr.clone_from(&s.row_ptr);
+        col_idx.clone_from(&s.col_idx);
+        values.clone_from(&s.values);
+        *out = CsrMatrix::new(n, row_ptr, col_idx, values);
+        return;
     }
     let mut t = Vec::with_capacity(s.values.len() + n);
     for i in 0..n {
@@ -457,7 +509,7 @@ fn into_square(s: Sparse) -> CsrMatrix {
             t.push((i, s.col_idx[k] as usize, s.values[k]));
         }
     }
-    CsrMatrix::from_triplets(n, &t)
+    *out = CsrMatrix::from_triplets(n, &t);
 }
 
 // ---------------------------------------------------------------------------
@@ -469,50 +521,93 @@ fn into_square(s: Sparse) -> CsrMatrix {
 /// connection (one flag per stored entry, true for `|a_ij| >= theta
 /// sqrt(|a_ii a_jj|)`, `j != i`, `a_ij != 0`) and the rows without nonzero
 /// off-diagonal entries.
+#[cfg(test)]
 struct Analysis {
     m: Smoothable,
-    diag: Vec<f64>,
     strong: Vec<bool>,
     isolated: Vec<bool>,
 }
 
+/// The per-level arrays of an analysis other than the smoother, reused
+/// from level to level and from set-up to set-up.
+#[derive(Debug, Default)]
+struct AnalysisWork {
+    diag: Vec<f64>,
+    inv_sqrt: Vec<f64>,
+    strong: Vec<bool>,
+    isolated: Vec<bool>,
+}
+
+#[cfg(test)]
 fn analyse(a: &CsrMatrix, theta: Option<f64>) -> Result<Analysis, LinalgError> {
+    let mut m = Smoothable::default();
+    let mut w = AnalysisWork::default();
+    analyse_into(a, theta, &mut m, &mut w)?;
+    Ok(Analysis {
+        m,
+        strong: w.strong,
+        isolated: w.isolated,
+    })
+}
+
+/// What the set-up needs to know about the level matrix `a`, in one pass
+/// (see `Analysis`): the smoother into `m`, the diagonal, strength and
+/// isolated rows into `w`.
+fn analyse_into(
+    a: &CsrMatrix,
+    theta: Option<f64>,
+    m: &mut Smoothable,
+    w: &mut AnalysisWork,
+) -> Result<(), LinalgError> {
     let n = a.n;
     // Gauss–Seidel divides by the diagonal: a missing, zero or non-finite
     // one is an error (the first such row is reported).
-    let diag_pos: Vec<Option<usize>> = (0..n)
+    const MISSING: usize = usize::MAX;
+    (0..n)
         .into_par_iter()
         .with_min_len(PAR_CHUNK)
         .map(|i| {
             a.find_diagonal(i)
                 .filter(|&k| a.values[k] != 0.0 && a.values[k].is_finite())
+                .unwrap_or(MISSING)
         })
-        .collect();
-    if let Some(row) = diag_pos.iter().position(|k| k.is_none()) {
+        .collect_into_vec(&mut m.diag_pos);
+    if let Some(row) = m.diag_pos.iter().position(|&k| k == MISSING) {
         return Err(LinalgError::ZeroPivot { row });
     }
-    let diag_pos: Vec<usize> = diag_pos.into_iter().flatten().collect();
-    let diag: Vec<f64> = diag_pos.iter().map(|&k| a.values[k]).collect();
-    let inv_sqrt: Vec<f64> = diag.iter().map(|&d| 1.0 / d.abs().sqrt()).collect();
+    let diag_pos = &m.diag_pos;
+    let AnalysisWork {
+        diag,
+        inv_sqrt,
+        strong,
+        isolated,
+    } = w;
+    diag.clear();
+    diag.extend(diag_pos.iter().map(|&k| a.values[k]));
+    inv_sqrt.clear();
+    inv_sqrt.extend(diag.iter().map(|&d| 1.0 / d.abs().sqrt()));
+    let inv_sqrt = &*inv_sqrt;
     let nnz = a.nnz();
-    let mut values = vec![0.0f32; nnz];
-    let mut strong = vec![false; if theta.is_some() { nnz } else { 0 }];
-    let mut isolated = vec![false; n];
-    // Disjoint per-block output slices, filled in parallel.
-    let nb = n.div_ceil(SETUP_BLOCK);
-    let mut parts = Vec::with_capacity(nb);
-    let (mut rv, mut rs, mut ri): (&mut [f32], &mut [bool], &mut [bool]) =
-        (&mut values, &mut strong, &mut isolated);
-    for b in 0..nb {
-        let (s, e) = (b * SETUP_BLOCK, ((b + 1) * SETUP_BLOCK).min(n));
-        let len = a.row_ptr[e] - a.row_ptr[s];
-        let (hv, tv) = std::mem::take(&mut rv).split_at_mut(len);
-        let (hs, ts) = std::mem::take(&mut rs).split_at_mut(if theta.is_some() { len } else { 0 });
-        let (hi, ti) = std::mem::take(&mut ri).split_at_mut(e - s);
-        parts.push((s, e, hv, hs, hi));
-        (rv, rs, ri) = (tv, ts, ti);
-    }
-    parts.into_par_iter().for_each(|(s, e, ov, os, oi)| {
+    let values = &mut m.a.values;
+    values.resize(nnz, 0.0);
+    strong.resize(if theta.is_some() { nnz } else { 0 }, false);
+    isolated.resize(n, false);
+    // Disjoint per-block output slices, filled in parallel: the rows are
+    // halved (on block boundaries) down to single blocks.
+    let whole = (0, n, &mut values[..], &mut strong[..], &mut isolated[..]);
+    rayon::iter::split(whole, |(s, e, ov, os, oi)| {
+        let blocks = (e - s).div_ceil(SETUP_BLOCK);
+        if blocks <= 1 {
+            return ((s, e, ov, os, oi), None);
+        }
+        let mid = s + blocks / 2 * SETUP_BLOCK;
+        let len = a.row_ptr[mid] - a.row_ptr[s];
+        let (hv, tv) = ov.split_at_mut(len);
+        let (hs, ts) = os.split_at_mut(if theta.is_some() { len } else { 0 });
+        let (hi, ti) = oi.split_at_mut(mid - s);
+        ((s, mid, hv, hs, hi), Some((mid, e, tv, ts, ti)))
+    })
+    .for_each(|(s, e, ov, os, oi)| {
         let (lo, hi) = (a.row_ptr[s], a.row_ptr[e]);
         for (o, &v) in ov.iter_mut().zip(&a.values[lo..hi]) {
             *o = v as f32;
@@ -535,28 +630,33 @@ fn analyse(a: &CsrMatrix, theta: Option<f64>) -> Result<Analysis, LinalgError> {
             }
         }
     });
-    let inv_diag = diag.iter().map(|&d| 1.0 / d).collect();
-    Ok(Analysis {
-        m: Smoothable {
-            a: Csr32 {
-                nrows: n,
-                row_ptr: a.row_ptr.clone(),
-                col_idx: a.col_idx.clone(),
-                values,
-            },
-            diag_pos,
-            inv_diag,
-        },
-        diag,
-        strong,
-        isolated,
-    })
+    m.inv_diag.clear();
+    m.inv_diag.extend(diag.iter().map(|&d| 1.0 / d));
+    m.a.nrows = n;
+    m.a.row_ptr.clone_from(&a.row_ptr);
+    m.a.col_idx.clone_from(&a.col_idx);
+    Ok(())
 }
 
 /// Greedy aggregation (Vaněk, Mandel & Brezina 1996) on the strength graph,
 /// in row order. Returns the aggregate of each row and the number of
 /// aggregates; `isolated` rows (no nonzero off-diagonal entry) get `NONE`.
+#[cfg(test)]
 fn aggregate(a: &CsrMatrix, strong: &[bool], isolated: &[bool]) -> (Vec<u32>, usize) {
+    let (mut agg, mut phase1) = (Vec::new(), Vec::new());
+    let nc = aggregate_into(a, strong, isolated, &mut agg, &mut phase1);
+    (agg, nc)
+}
+
+/// As `aggregate`, into `agg` (`phase1` is scratch); returns the number of
+/// aggregates.
+fn aggregate_into(
+    a: &CsrMatrix,
+    strong: &[bool],
+    isolated: &[bool],
+    agg: &mut Vec<u32>,
+    phase1: &mut Vec<u32>,
+) -> usize {
     let n = a.n;
     // Strong neighbours of i that take part in the coarse space.
     let strong_of = |i: usize| {
@@ -568,7 +668,8 @@ fn aggregate(a: &CsrMatrix, strong: &[bool], isolated: &[bool]) -> (Vec<u32>, us
             .map(|(&c, _)| c as usize)
     };
 
-    let mut agg = vec![NONE; n];
+    agg.clear();
+    agg.resize(n, NONE);
     let mut count = 0u32;
     // Phase 1: a free row whose strong neighbours are all free becomes the
     // root of an aggregate with them.
@@ -597,7 +698,7 @@ fn aggregate(a: &CsrMatrix, strong: &[bool], isolated: &[bool]) -> (Vec<u32>, us
     // Phase 2: a left-over row joins the phase-1 aggregate of the neighbour
     // it is most strongly coupled to (strong connections first, then any),
     // judged on the phase-1 assignment only so that aggregates do not creep.
-    let phase1 = agg.clone();
+    phase1.clone_from(agg);
     for i in 0..n {
         if agg[i] != NONE || isolated[i] {
             continue;
@@ -626,18 +727,16 @@ fn aggregate(a: &CsrMatrix, strong: &[bool], isolated: &[bool]) -> (Vec<u32>, us
         }
         count += 1;
     }
-    (agg, count as usize)
+    count as usize
 }
 
-/// Tentative prolongator: `P_iJ = 1` if row `i` is in aggregate `J`.
-fn tentative(agg: &[u32], nc: usize) -> Sparse {
-    let mut p = Sparse {
-        nrows: agg.len(),
-        ncols: nc,
-        row_ptr: Vec::with_capacity(agg.len() + 1),
-        col_idx: Vec::with_capacity(agg.len()),
-        values: Vec::with_capacity(agg.len()),
-    };
+/// Tentative prolongator: `P_iJ = 1` if row `i` is in aggregate `J`, into `p`.
+fn tentative_into(agg: &[u32], nc: usize, p: &mut Sparse) {
+    p.nrows = agg.len();
+    p.ncols = nc;
+    p.row_ptr.clear();
+    p.col_idx.clear();
+    p.values.clear();
     p.row_ptr.push(0);
     for &g in agg {
         if g != NONE {
@@ -646,7 +745,6 @@ fn tentative(agg: &[u32], nc: usize) -> Sparse {
         }
         p.row_ptr.push(p.col_idx.len());
     }
-    p
 }
 
 /// Smoothed prolongator `P = (I - omega D_F^{-1} A_F) P_t` with the filtered
@@ -684,7 +782,7 @@ fn smoothed(a: &CsrMatrix, diag: &[f64], strong: &[bool], agg: &[u32], nc: usize
         .map(|(d, off)| 1.0 + off / d.abs())
         .fold(1.0f64, f64::max);
     let omega = 4.0 / (3.0 * rho);
-    build_rows(a.n, nc, false, |i, add| {
+    build_rows(a.n, nc, Columns::FirstSeen, |i, add| {
         if agg[i] != NONE {
             add(agg[i], 1.0);
         }
@@ -712,8 +810,14 @@ fn smoothed(a: &CsrMatrix, diag: &[f64], strong: &[bool], agg: &[u32], nc: usize
 /// J)` sums `a_ij` over rows `i` of aggregate `I` and columns `j` of `J`.
 /// `members` is `P_t^T`. Reads the single-precision copy of `A` (the one the
 /// cycle uses, and fewer bytes to stream); sums in double precision.
-fn galerkin_plain(a: &Csr32, agg: &[u32], members: &Sparse) -> Sparse {
-    build_rows(members.nrows, members.nrows, true, |ci, add| {
+fn galerkin_plain_into(
+    a: &Csr32,
+    agg: &[u32],
+    members: &Sparse,
+    work: &mut RowsWork,
+    out: &mut Sparse,
+) {
+    let row = |ci: usize, add: &mut dyn FnMut(u32, f64)| {
         for &i in &members.col_idx[members.row_ptr[ci]..members.row_ptr[ci + 1]] {
             let (lo, hi) = (a.row_ptr[i as usize], a.row_ptr[i as usize + 1]);
             for (&c, &v) in a.col_idx[lo..hi].iter().zip(&a.values[lo..hi]) {
@@ -723,11 +827,13 @@ fn galerkin_plain(a: &Csr32, agg: &[u32], members: &Sparse) -> Sparse {
                 }
             }
         }
-    })
+    };
+    let nc = members.nrows;
+    build_rows_into(nc, nc, Columns::Sorted, row, work, out);
 }
 
 /// Dense LU factorisation with partial pivoting of the coarsest matrix.
-#[derive(Clone)]
+#[derive(Clone, Default)]
 struct DenseLu {
     n: usize,
     /// Row-major factors: unit lower `L` below the diagonal, `U` on and above.
@@ -739,10 +845,19 @@ struct DenseLu {
 impl DenseLu {
     /// Fails with [`LinalgError::ZeroPivot`] when a pivot is below `n eps`
     /// times the largest entry (numerically singular).
-    fn new(a: &CsrMatrix) -> Result<Self, LinalgError> {
+    fn factor(&mut self, a: &CsrMatrix) -> Result<(), LinalgError> {
         let n = a.n;
-        let mut lu = a.to_dense();
-        let mut piv = vec![0; n];
+        self.n = n;
+        let (lu, piv) = (&mut self.lu, &mut self.piv);
+        lu.clear();
+        lu.resize(n * n, 0.0);
+        for i in 0..n {
+            for k in a.row_ptr[i]..a.row_ptr[i + 1] {
+                lu[i * n + a.col_idx[k] as usize] += a.values[k];
+            }
+        }
+        piv.clear();
+        piv.resize(n, 0);
         let scale = lu.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         for k in 0..n {
             let (mut p, mut best) = (k, lu[k * n + k].abs());
@@ -774,7 +889,7 @@ impl DenseLu {
                 }
             }
         }
-        Ok(DenseLu { n, lu, piv })
+        Ok(())
     }
 
     /// Solves in place: `x` holds the right-hand side on entry.
@@ -800,7 +915,7 @@ impl DenseLu {
 // The hierarchy and the cycle.
 
 /// A level matrix with what Gauss–Seidel needs.
-#[derive(Clone)]
+#[derive(Clone, Default)]
 struct Smoothable {
     a: Csr32,
     /// Position of `a_ii` in each row.
@@ -814,22 +929,13 @@ impl Smoothable {
         self.a.nrows
     }
 
-    fn sweep(&self, b: &[f64], x: &mut [f64], old: &mut [f64], forward: bool, zero_guess: bool) {
-        gauss_seidel(
-            &self.a,
-            &self.diag_pos,
-            &self.inv_diag,
-            b,
-            x,
-            old,
-            forward,
-            zero_guess,
-        );
+    fn sweep(&self, b: &[f64], x: &mut [f64], old: &mut [f64], sweep: Sweep) {
+        gauss_seidel(self, b, x, old, sweep);
     }
 }
 
 /// One level above the coarsest.
-#[derive(Clone)]
+#[derive(Clone, Default)]
 struct Level {
     m: Smoothable,
     /// Prolongator, `n x n_coarse`.
@@ -861,8 +967,9 @@ struct LevelWork {
     ec: Vec<f64>,
 }
 
-#[derive(Debug, Default)]
-struct Work {
+/// Scratch of an AMG cycle, kept in a [`PreconditionerWorkspace`].
+#[derive(Debug, Clone, Default)]
+pub(crate) struct AmgWork {
     levels: Vec<LevelWork>,
     /// Scratch of a [`Coarsest::Smooth`] level.
     coarse_tmp: Vec<f64>,
@@ -875,7 +982,31 @@ pub struct Amg {
     coarsest: Coarsest,
     coarse_n: usize,
     opts: AmgOptions,
-    work: Mutex<Work>,
+    store: SetupStore,
+}
+
+/// Storage of the set-up kept for the next [`Amg::rebuild`]: a hierarchy of no
+/// larger levels is then rebuilt without allocating.
+#[derive(Default)]
+struct SetupStore {
+    /// Levels not in use (deepest first, so that `pop` hands out the finest).
+    spare: Vec<Level>,
+    /// The Galerkin matrix of each level below the finest (f64, the next
+    /// level's input).
+    coarse: Vec<CsrMatrix>,
+    /// Storage of the coarsest solvers not in use.
+    dense: DenseLu,
+    smooth: Smoothable,
+    /// The level being analysed.
+    stage: Smoothable,
+    analysis: AnalysisWork,
+    agg: Vec<u32>,
+    phase1: Vec<u32>,
+    p: Sparse,
+    r: Sparse,
+    product: Sparse,
+    next: Vec<usize>,
+    rows: RowsWork,
 }
 
 /// Sizes of an [`Amg`] hierarchy, for diagnostics and logs.
@@ -909,71 +1040,87 @@ impl Amg {
     /// for any matrix with a positive diagonal) or if the coarsest matrix is
     /// numerically singular (`row`: the pivot step of its dense LU).
     pub fn new(a: &CsrMatrix, opts: &AmgOptions) -> Result<Amg, LinalgError> {
-        let mut levels: Vec<Level> = Vec::new();
-        let mut cur: Cow<'_, CsrMatrix> = Cow::Borrowed(a);
-        let coarsest = loop {
-            let coarsen = cur.n > opts.max_coarse && levels.len() + 1 < opts.max_levels;
-            let an = analyse(&cur, coarsen.then_some(opts.strength_threshold))?;
-            let (agg, nc) = if coarsen {
-                aggregate(&cur, &an.strong, &an.isolated)
+        let mut amg = Amg {
+            levels: Vec::new(),
+            coarsest: Coarsest::Dense(DenseLu::default()),
+            coarse_n: 0,
+            opts: opts.clone(),
+            store: SetupStore::default(),
+        };
+        amg.rebuild(a)?;
+        Ok(amg)
+    }
+
+    /// Builds the hierarchy for `a` anew (same options), into the storage of
+    /// the previous one. Fails as [`Amg::new`]; the hierarchy is then unusable
+    /// until a rebuild succeeds.
+    pub fn rebuild(&mut self, a: &CsrMatrix) -> Result<(), LinalgError> {
+        let opts = &self.opts;
+        let st = &mut self.store;
+        while let Some(l) = self.levels.pop() {
+            st.spare.push(l);
+        }
+        match std::mem::replace(&mut self.coarsest, Coarsest::Dense(DenseLu::default())) {
+            Coarsest::Dense(lu) => st.dense = lu,
+            Coarsest::Smooth(m) => st.smooth = m,
+        }
+        self.coarse_n = 0;
+        let mut depth = 0;
+        loop {
+            let cur: &CsrMatrix = if depth == 0 { a } else { &st.coarse[depth - 1] };
+            let coarsen = cur.n > opts.max_coarse && depth + 1 < opts.max_levels;
+            let theta = coarsen.then_some(opts.strength_threshold);
+            analyse_into(cur, theta, &mut st.stage, &mut st.analysis)?;
+            let an = &st.analysis;
+            let nc = if coarsen {
+                aggregate_into(cur, &an.strong, &an.isolated, &mut st.agg, &mut st.phase1)
             } else {
-                (Vec::new(), 0)
+                0
             };
             // Stop at max_coarse rows, at max_levels, or when coarsening
             // makes no real progress (e.g. only identity rows are left).
             if !coarsen || nc == 0 || nc as f64 > 0.8 * cur.n as f64 {
-                break if cur.n <= opts.max_coarse {
-                    Coarsest::Dense(DenseLu::new(&cur)?)
+                self.coarse_n = cur.n;
+                self.coarsest = if cur.n <= opts.max_coarse {
+                    st.dense.factor(cur)?;
+                    Coarsest::Dense(std::mem::take(&mut st.dense))
                 } else {
-                    Coarsest::Smooth(an.m)
+                    std::mem::swap(&mut st.smooth, &mut st.stage);
+                    Coarsest::Smooth(std::mem::take(&mut st.smooth))
                 };
+                break;
             }
-            let p = match opts.prolongation {
-                AmgProlongation::Plain => tentative(&agg, nc),
-                AmgProlongation::Smoothed => smoothed(&cur, &an.diag, &an.strong, &agg, nc),
-            };
-            let r = transpose(p.view());
-            let coarse = match opts.prolongation {
-                AmgProlongation::Plain => galerkin_plain(&an.m.a, &agg, &r),
+            let agg = &st.agg;
+            match opts.prolongation {
+                AmgProlongation::Plain => tentative_into(agg, nc, &mut st.p),
+                // Smoothed aggregation (not the default) still allocates its
+                // prolongator and products.
                 AmgProlongation::Smoothed => {
-                    let ap = spgemm(view(&cur), p.view(), false);
-                    spgemm(r.view(), ap.view(), true)
+                    st.p = smoothed(cur, &an.diag, &an.strong, agg, nc);
                 }
-            };
-            levels.push(Level {
-                m: an.m,
-                p: Csr32::from_view(p.view()),
-                r: Csr32::from_view(r.view()),
-            });
-            cur = Cow::Owned(into_square(coarse));
-        };
-        let coarse_n = cur.n;
-        let w_cycle = opts.cycle_index > 1;
-        let work = Work {
-            levels: (0..levels.len())
-                .map(|l| {
-                    let nc = levels.get(l + 1).map_or(coarse_n, |c| c.m.n());
-                    LevelWork {
-                        tmp: vec![0.0; levels[l].m.n()],
-                        bc: vec![0.0; nc],
-                        xc: vec![0.0; nc],
-                        rc: vec![0.0; if w_cycle { nc } else { 0 }],
-                        ec: vec![0.0; if w_cycle { nc } else { 0 }],
-                    }
-                })
-                .collect(),
-            coarse_tmp: match coarsest {
-                Coarsest::Smooth(_) => vec![0.0; coarse_n],
-                Coarsest::Dense(_) => Vec::new(),
-            },
-        };
-        Ok(Amg {
-            levels,
-            coarsest,
-            coarse_n,
-            opts: opts.clone(),
-            work: Mutex::new(work),
-        })
+            }
+            transpose_into(st.p.view(), &mut st.r, &mut st.next);
+            match opts.prolongation {
+                AmgProlongation::Plain => {
+                    galerkin_plain_into(&st.stage.a, agg, &st.r, &mut st.rows, &mut st.product)
+                }
+                AmgProlongation::Smoothed => {
+                    let ap = spgemm(view(cur), st.p.view(), Columns::FirstSeen);
+                    st.product = spgemm(st.r.view(), ap.view(), Columns::Sorted);
+                }
+            }
+            let mut level = st.spare.pop().unwrap_or_default();
+            std::mem::swap(&mut level.m, &mut st.stage);
+            level.p.assign(st.p.view());
+            level.r.assign(st.r.view());
+            self.levels.push(level);
+            if st.coarse.len() <= depth {
+                st.coarse.push(CsrMatrix::default());
+            }
+            square_into(&st.product, &mut st.coarse[depth]);
+            depth += 1;
+        }
+        Ok(())
     }
 
     /// Dimension of the finest level (of the matrix given to [`Amg::new`]).
@@ -1005,10 +1152,26 @@ impl Amg {
         }
     }
 
-    fn lock_work(&self) -> MutexGuard<'_, Work> {
-        // A panic inside another `apply` leaves the scratch in an arbitrary
-        // but valid state; every cycle overwrites it before reading it.
-        self.work.lock().unwrap_or_else(|e| e.into_inner())
+    /// Sizes the cycle's scratch to this hierarchy, reusing its storage
+    /// (allocates only where a level is larger than any seen before).
+    fn size_work(&self, work: &mut AmgWork) {
+        let w_cycle = self.opts.cycle_index > 1;
+        let coarse_n = self.coarse_n;
+        work.levels
+            .resize_with(self.levels.len(), LevelWork::default);
+        for (l, w) in work.levels.iter_mut().enumerate() {
+            let nc = self.levels.get(l + 1).map_or(coarse_n, |c| c.m.n());
+            w.tmp.resize(self.levels[l].m.n(), 0.0);
+            w.bc.resize(nc, 0.0);
+            w.xc.resize(nc, 0.0);
+            w.rc.resize(if w_cycle { nc } else { 0 }, 0.0);
+            w.ec.resize(if w_cycle { nc } else { 0 }, 0.0);
+        }
+        let coarse_tmp = match self.coarsest {
+            Coarsest::Smooth(_) => coarse_n,
+            Coarsest::Dense(_) => 0,
+        };
+        work.coarse_tmp.resize(coarse_tmp, 0.0);
     }
 
     /// Solves (approximately) on the coarsest level: `x ≈ A^{-1} b`.
@@ -1019,11 +1182,11 @@ impl Amg {
                 lu.solve(x);
             }
             Coarsest::Smooth(m) => {
-                m.sweep(b, x, tmp, true, true);
-                m.sweep(b, x, tmp, false, false);
+                m.sweep(b, x, tmp, Sweep::FORWARD_FROM_ZERO);
+                m.sweep(b, x, tmp, Sweep::BACKWARD);
                 for _ in 1..COARSE_SWEEPS {
-                    m.sweep(b, x, tmp, true, false);
-                    m.sweep(b, x, tmp, false, false);
+                    m.sweep(b, x, tmp, Sweep::FORWARD);
+                    m.sweep(b, x, tmp, Sweep::BACKWARD);
                 }
             }
         }
@@ -1051,9 +1214,10 @@ impl Amg {
         if pre == 0 {
             lev.r.mul(b, bc);
         } else {
-            lev.m.sweep(b, x, tmp, true, true);
+            lev.m.sweep(b, x, tmp, Sweep::FORWARD_FROM_ZERO);
             for k in 1..pre {
-                lev.m.sweep(b, x, tmp, k % 2 == 0, false);
+                lev.m
+                    .sweep(b, x, tmp, Sweep::alternating(Direction::Forward, k));
             }
             lev.m.a.residual(b, x, tmp);
             lev.r.mul(tmp, bc);
@@ -1077,18 +1241,19 @@ impl Amg {
         }
         // Post-smoothing (backward, forward, ... sweeps).
         for k in 0..self.opts.post_sweeps {
-            lev.m.sweep(b, x, tmp, k % 2 == 1, false);
+            lev.m
+                .sweep(b, x, tmp, Sweep::alternating(Direction::Backward, k));
         }
     }
 }
 
 impl Preconditioner for Amg {
-    /// One cycle for `A z = r` from `z = 0`. Does not allocate.
-    fn apply(&self, r: &[f64], z: &mut [f64]) {
+    /// One cycle for `A z = r` from `z = 0`. Allocates only to grow `work`.
+    fn apply(&self, r: &[f64], z: &mut [f64], work: &mut PreconditionerWorkspace) {
         assert_eq!(r.len(), self.n(), "Amg::apply: r has the wrong length");
         assert_eq!(z.len(), self.n(), "Amg::apply: z has the wrong length");
-        let mut guard = self.lock_work();
-        let Work { levels, coarse_tmp } = &mut *guard;
+        self.size_work(&mut work.amg);
+        let AmgWork { levels, coarse_tmp } = &mut work.amg;
         self.cycle(0, r, z, levels, coarse_tmp);
     }
 }
@@ -1096,26 +1261,65 @@ impl Preconditioner for Amg {
 // ---------------------------------------------------------------------------
 // Gauss–Seidel.
 
-/// One Gauss–Seidel sweep for `A x = b`, forward (`forward`) or backward, in
-/// residual form `x_i += (b_i - sum_j a_ij x_j) / a_ii`. With `zero_guess`,
-/// `x` is taken as zero on entry (it is overwritten, and a forward sweep then
-/// skips the entries right of the diagonal, which multiply zeros).
+/// Order of the rows in a Gauss–Seidel sweep.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Direction {
+    Forward,
+    Backward,
+}
+
+/// What `x` holds when a sweep starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Guess {
+    /// The current iterate.
+    Current,
+    /// Zero, whatever `x` holds (it is overwritten; a forward sweep then skips
+    /// the entries right of the diagonal, which multiply zeros).
+    Zero,
+}
+
+/// One Gauss–Seidel sweep: its direction and its starting guess.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Sweep {
+    direction: Direction,
+    guess: Guess,
+}
+
+impl Sweep {
+    const FORWARD_FROM_ZERO: Sweep = Sweep {
+        direction: Direction::Forward,
+        guess: Guess::Zero,
+    };
+    const FORWARD: Sweep = Sweep {
+        direction: Direction::Forward,
+        guess: Guess::Current,
+    };
+    const BACKWARD: Sweep = Sweep {
+        direction: Direction::Backward,
+        guess: Guess::Current,
+    };
+
+    /// Sweep `k` (from 0) of a series from the current iterate that alternates
+    /// directions, starting with `first`.
+    fn alternating(first: Direction, k: usize) -> Sweep {
+        match (first, k % 2) {
+            (Direction::Forward, 0) | (Direction::Backward, 1) => Sweep::FORWARD,
+            _ => Sweep::BACKWARD,
+        }
+    }
+}
+
+/// One Gauss–Seidel sweep for `A x = b` (`m.a`), in the direction of `sweep`, in
+/// residual form `x_i += (b_i - sum_j a_ij x_j) / a_ii`, from the guess of `sweep`.
 ///
 /// Levels with more than `PAR_THRESHOLD` rows are cut into `GS_BLOCKS`
 /// contiguous blocks swept in parallel: Gauss–Seidel inside a block and, for
 /// columns in other blocks, the values from before the sweep (copied to
 /// `old`), so the result does not depend on the scheduling.
-#[allow(clippy::too_many_arguments)]
-fn gauss_seidel(
-    a: &Csr32,
-    diag_pos: &[usize],
-    inv_diag: &[f64],
-    b: &[f64],
-    x: &mut [f64],
-    old: &mut [f64],
-    forward: bool,
-    zero_guess: bool,
-) {
+fn gauss_seidel(m: &Smoothable, b: &[f64], x: &mut [f64], old: &mut [f64], sweep: Sweep) {
+    let (a, diag_pos, inv_diag) = (&m.a, &m.diag_pos, &m.inv_diag);
+    let forward = sweep.direction == Direction::Forward;
+    let zero_guess = sweep.guess == Guess::Zero;
     let n = a.nrows;
     let (rp, ci, va) = (&a.row_ptr, &a.col_idx, &a.values);
     let skip_upper = zero_guess && forward;
@@ -1224,6 +1428,27 @@ fn gather_dot_rev(c: &[u32], v: &[f32], x: &[f64], s: usize) -> f64 {
 
 #[cfg(test)]
 mod tests {
+    /// A hierarchy rebuilt into the storage of another (larger, then smaller,
+    /// then larger matrix) applies exactly as a freshly built one: nothing of
+    /// the old hierarchy leaks into the new (bitwise: same operations in the
+    /// same order), and a workspace sized for another hierarchy is resized.
+    #[test]
+    fn rebuild_in_used_storage_equals_a_fresh_build() {
+        let mut amg = Amg::new(&poisson_2d(70, 60), &AmgOptions::default()).unwrap();
+        let mut work = PreconditionerWorkspace::default();
+        for (nx, ny) in [(40, 30), (75, 64), (9, 9)] {
+            let a = poisson_2d(nx, ny);
+            amg.rebuild(&a).unwrap();
+            let fresh = Amg::new(&a, &AmgOptions::default()).unwrap();
+            let r = random_vec(a.n, 3);
+            let (mut z1, mut z2) = (vec![0.0; a.n], vec![0.0; a.n]);
+            amg.apply(&r, &mut z1, &mut work);
+            fresh.apply(&r, &mut z2, &mut PreconditionerWorkspace::default());
+            assert_eq!(z1, z2, "{nx} x {ny}");
+            assert_eq!(amg.info(), fresh.info());
+        }
+    }
+
     use super::super::test_util::*;
     use super::super::{bicgstab, BicgstabWorkspace, Ilu0, SolveStats, SolverOptions};
     use super::*;
@@ -1332,16 +1557,17 @@ mod tests {
                 .unwrap();
             pool.install(|| {
                 let amg = Amg::new(&a, &AmgOptions::default()).unwrap();
+                let mut work = PreconditionerWorkspace::default();
                 let mut z1 = vec![0.0; n];
-                amg.apply(&r1, &mut z1);
+                amg.apply(&r1, &mut z1, &mut work);
                 let mut again = vec![7.0; n];
-                amg.apply(&r1, &mut again);
+                amg.apply(&r1, &mut again, &mut work);
                 assert_eq!(z1, again);
                 let mut z2 = vec![0.0; n];
-                amg.apply(&r2, &mut z2);
+                amg.apply(&r2, &mut z2, &mut work);
                 let r12: Vec<f64> = r1.iter().zip(&r2).map(|(a, b)| a + 2.0 * b).collect();
                 let mut z12 = vec![0.0; n];
-                amg.apply(&r12, &mut z12);
+                amg.apply(&r12, &mut z12, &mut work);
                 (z1, z2, z12)
             })
         };
@@ -1364,11 +1590,12 @@ mod tests {
     fn small_matrix_is_solved_exactly() {
         let a = poisson_2d(8, 8);
         let amg = Amg::new(&a, &AmgOptions::default()).unwrap();
+        let mut work = PreconditionerWorkspace::default();
         assert_eq!(amg.num_levels(), 1);
         assert!(amg.info().dense_coarsest);
         let r = random_vec(a.n, 3);
         let mut z = vec![0.0; a.n];
-        amg.apply(&r, &mut z);
+        amg.apply(&r, &mut z, &mut work);
         let mut az = vec![0.0; a.n];
         a.spmv(&z, &mut az);
         for i in 0..a.n {
@@ -1400,9 +1627,10 @@ mod tests {
         assert!(agg[nb..].iter().all(|&g| g == NONE));
         assert!(agg[..nb].iter().all(|&g| (g as usize) < nc));
         let amg = Amg::new(&a, &AmgOptions::default()).unwrap();
+        let mut work = PreconditionerWorkspace::default();
         let r = random_vec(a.n, 4);
         let mut z = vec![0.0; a.n];
-        amg.apply(&r, &mut z);
+        amg.apply(&r, &mut z, &mut work);
         for i in nb..a.n {
             assert!((z[i] - r[i] / 3.0).abs() <= 1e-15 * r[i].abs(), "row {i}");
         }
@@ -1418,11 +1646,12 @@ mod tests {
         let t: Vec<(usize, usize, f64)> = (0..n).map(|i| (i, i, 1.0 + i as f64)).collect();
         let a = CsrMatrix::from_triplets(n, &t);
         let amg = Amg::new(&a, &AmgOptions::default()).unwrap();
+        let mut work = PreconditionerWorkspace::default();
         assert_eq!(amg.num_levels(), 1);
         assert!(!amg.info().dense_coarsest);
         let r = random_vec(n, 5);
         let mut z = vec![0.0; n];
-        amg.apply(&r, &mut z);
+        amg.apply(&r, &mut z, &mut work);
         for i in 0..n {
             let expect = r[i] / (1.0 + i as f64);
             assert!((z[i] - expect).abs() <= 1e-15 * expect.abs(), "row {i}");
@@ -1538,7 +1767,15 @@ mod tests {
             }
             let mut x = if zero { vec![5.0; n] } else { x0.clone() };
             let mut old = vec![0.0; n];
-            m.sweep(&b, &mut x, &mut old, forward, zero);
+            let sweep = Sweep {
+                direction: if forward {
+                    Direction::Forward
+                } else {
+                    Direction::Backward
+                },
+                guess: if zero { Guess::Zero } else { Guess::Current },
+            };
+            m.sweep(&b, &mut x, &mut old, sweep);
             for i in 0..n {
                 assert!(
                     (x[i] - expect[i]).abs() <= 1e-12 * expect[i].abs().max(1.0),
@@ -1606,7 +1843,7 @@ pub(crate) mod sph {
                 p.y[i] += amp * dx * rng.range(-1.0, 1.0);
             }
         }
-        sim.refresh_neighbours(true);
+        sim.refresh_neighbours(crate::scheme::Order::Reorder);
         sim.detect_free_surface();
     }
 

@@ -20,24 +20,29 @@
 //! inconsistency over the number of particles.
 
 use crate::linalg::SolveStats;
-use crate::neighbours::NeighbourLists;
-use crate::operators::{self, Geometry};
+use crate::operators;
 use crate::particles::Particles;
+use crate::scheme::pressure::Near;
+
+/// The pinned system of one step: its particles, neighbours, rows solved for and pin.
+#[derive(Clone, Copy)]
+pub struct Pinned<'a> {
+    pub p: &'a Particles,
+    pub near: Near<'a>,
+    pub active: &'a [bool],
+    pub pin: usize,
+}
 
 /// Row i of the pressure matrix applied to f, with row i's real coefficients (also for
 /// the pinned row): 2 L_i sum_j c_ij (f_i - f_col(j)), a dummy's coefficient in its
 /// boundary particle's column, inactive columns at f = 0 (as `pressure_matrix`).
-pub fn neg_laplacian_row(
-    p: &Particles,
-    lists: &NeighbourLists,
-    geo: &Geometry,
-    active: &[bool],
-    i: usize,
-    f: &[f64],
-) -> f64 {
-    let k = 2.0 * geo.lap_l[i];
+pub fn neg_laplacian_row(sys: &Pinned<'_>, i: usize, f: &[f64]) -> f64 {
+    let Pinned {
+        p, near, active, ..
+    } = *sys;
+    let k = 2.0 * near.geo.lap_l[i];
     let mut s = 0.0;
-    for q in lists.of(i) {
+    for q in near.lists.of(i) {
         let j = q.j as usize;
         let c = if p.kind[j].is_dummy() {
             p.link[j] as usize
@@ -47,7 +52,7 @@ pub fn neg_laplacian_row(
         if c == i {
             continue;
         }
-        let w = k * operators::laplacian_coeff(geo, i, q, &p.vol);
+        let w = k * operators::laplacian_coeff(near.geo, i, q, &p.vol);
         s += w * (f[i] - if active[c] { f[c] } else { 0.0 });
     }
     s
@@ -56,29 +61,30 @@ pub fn neg_laplacian_row(
 /// Complete the pinned solve `dp` (= z1, pin row dp = 0) so that the pinned row's
 /// equation -lap dp = `pin_rhs` + lambda holds along with all others (which then hold
 /// up to the same lambda). `solve(b, x)` solves the pinned matrix for b into x (x
-/// holds a start value). `z2` is scratch of length n. Returns the extra solve's stats
-/// and lambda.
-#[allow(clippy::too_many_arguments)]
+/// holds a start value). `ones` and `z2` are scratch, resized to n here (no allocation
+/// once warm). Returns the extra solve's stats and lambda.
 pub fn close_pinned_row<E>(
-    p: &Particles,
-    lists: &NeighbourLists,
-    geo: &Geometry,
-    active: &[bool],
-    pin: usize,
+    sys: &Pinned<'_>,
     pin_rhs: f64,
     dp: &mut [f64],
-    z2: &mut Vec<f64>,
+    scratch: &mut [Vec<f64>; 2],
     mut solve: impl FnMut(&[f64], &mut [f64]) -> Result<SolveStats, E>,
 ) -> Result<(SolveStats, f64), E> {
     let n = dp.len();
-    let ones: Vec<f64> = (0..n)
-        .map(|i| if active[i] && i != pin { 1.0 } else { 0.0 })
-        .collect();
+    let [ones, z2] = scratch;
+    ones.clear();
+    ones.extend((0..n).map(|i| {
+        if sys.active[i] && i != sys.pin {
+            1.0
+        } else {
+            0.0
+        }
+    }));
     z2.clear();
     z2.resize(n, 0.0);
-    let st = solve(&ones, z2)?;
-    let r1 = neg_laplacian_row(p, lists, geo, active, pin, dp);
-    let r2 = neg_laplacian_row(p, lists, geo, active, pin, z2);
+    let st = solve(ones, z2)?;
+    let r1 = neg_laplacian_row(sys, sys.pin, dp);
+    let r2 = neg_laplacian_row(sys, sys.pin, z2);
     // Pinned row: r1 + lambda r2 = pin_rhs + lambda. r2 is about minus the number of
     // rows (the pin absorbs the whole uniform source of z2), never near 1.
     let lambda = (pin_rhs - r1) / (r2 - 1.0);

@@ -54,6 +54,8 @@ fn min_eigenvector(m: &[f64; 3]) -> (f64, f64) {
 /// region around the axis n: for |x_ij| >= sqrt(2) R, inside the circle of radius R about
 /// T = x_i + R n; for |x_ij| < sqrt(2) R, inside the square |n_perp . x_jT| + |n . x_jT| < R.
 /// Non-candidates keep their colour (step 2 of section 2.4).
+/// `scratch` holds the new colours and normals until all are computed (its storage is
+/// reused from call to call).
 pub fn detect(
     p: &mut Particles,
     lists: &NeighbourLists,
@@ -61,6 +63,7 @@ pub fn detect(
     det: &Detection,
     h: f64,
     normal: &mut Vec<[f64; 2]>,
+    scratch: &mut Vec<(f64, [f64; 2])>,
 ) {
     let n = p.len();
     normal.resize(n, [0.0; 2]);
@@ -68,7 +71,7 @@ pub fn detect(
     let kind = &p.kind;
     let vol = &p.vol;
     let r = det.radius;
-    let new: Vec<(f64, [f64; 2])> = (0..n)
+    (0..n)
         .into_par_iter()
         .map(|i| {
             // Outlet particles too: the paper sets p = 0 at outlet particles on the surface.
@@ -130,8 +133,8 @@ pub fn detect(
             }
             (1.0, [0.0, 0.0])
         })
-        .collect();
-    for (i, (c, nn)) in new.into_iter().enumerate() {
+        .collect_into_vec(scratch);
+    for (i, &(c, nn)) in scratch.iter().enumerate() {
         p.colour[i] = c;
         normal[i] = nn;
     }

@@ -22,11 +22,19 @@ use rayon::prelude::*;
 /// and the run blew up at t = 0.17 for every cfl >= 0.19 (`verification/solver.rs`).
 /// Pair distances are taken at the current positions (a fresh cell search), so the
 /// limit depends only on the state between steps.
-pub fn shifting_limit(p: &Particles, period: &Periodicity, shifting: &Shifting, u_ref: f64) -> f64 {
+/// `grid` is scratch storage for that search (rebuilt here, so no allocation once warm).
+pub fn shifting_limit(
+    p: &Particles,
+    period: &Periodicity,
+    shifting: &Shifting,
+    u_ref: f64,
+    grid: &mut CellGrid,
+) -> f64 {
     let c = shifting.coefficient;
     let c_fs = c * shifting.free_surface_factor;
     let support = max_support(&p.h);
-    let grid = CellGrid::build(&p.x, &p.y, support, period);
+    grid.rebuild(&p.x, &p.y, support, period);
+    let grid = &*grid;
     let s2 = support * support;
     (0..p.len())
         .into_par_iter()
@@ -81,7 +89,7 @@ mod tests {
             coefficient: 0.05,
             ..Shifting::default()
         };
-        let dt = shifting_limit(&p, &period, &sh, 1.0);
+        let dt = shifting_limit(&p, &period, &sh, 1.0, &mut CellGrid::default());
         assert!((dt - r / (2.0 * 0.05)).abs() < 1e-12 * dt, "dt {dt}");
     }
 }
