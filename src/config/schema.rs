@@ -141,7 +141,7 @@ pub struct FluidRegion {
     /// `[ymin, ymax]` of the rectangle, inside the domain.
     pub y: [f64; 2],
     /// Optional initial free-surface wave: the top of the rectangle is displaced by
-    /// eta(x) = amplitude * cos(wavenumber * (x - x[0])), every particle stretched
+    /// `eta(x) = amplitude * cos(wavenumber * (x - x[0]))`, every particle stretched
     /// vertically in proportion to its height (standing-wave cases).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub surface_wave: Option<SurfaceWave>,
