@@ -4,17 +4,20 @@
     scripts/compare_outputs.py BEFORE AFTER
 
 BEFORE and AFTER are run directories (holding summary.json), or directories whose
-subdirectories are run directories, matched by name. For each run:
+subdirectories are run directories, matched by name. For each run, every file under it
+except checkpoints/ (they hold the wall clock; tests/resume.rs covers them):
 
-* frames/*.vtu, frames.pvd, picture.png and case.resolved.toml: byte-identical;
+* a file in one run and not the other is a difference;
 * summary.json: identical as JSON except its wall-clock fields (wall_seconds,
   steps_per_second);
 * steps.csv and forces.csv: the same header and the same number of rows, every cell read
-  back as the same f64 (Python's float() is correctly rounded, as Rust's parse is), so a
-  change of number formatting alone passes;
-* timings.csv (wall-clock seconds): the same header and the same steps.
+  back as the same f64 (Python's float() is correctly rounded, as Rust's parse is; 0.0
+  and -0.0 differ), so a change of number formatting alone passes;
+* timings.csv (wall-clock seconds): the same header and the same steps;
+* everything else (frames/*.vtu, frames.pvd, picture.png, case.resolved.toml): byte for
+  byte.
 
-Checkpoints are not compared (they hold the wall clock); tests/resume.rs covers them.
+scripts/equivalence.py compares its case outputs with `compare_run`.
 Exit status 0 when everything matches, 1 otherwise (each difference is printed).
 """
 
@@ -27,17 +30,21 @@ from pathlib import Path
 WALL_CLOCK = {"wall_seconds", "steps_per_second"}
 
 
-def same_float(a: float, b: float) -> bool:
-    if math.isnan(a) or math.isnan(b):
-        return math.isnan(a) and math.isnan(b)
-    # 0.0 and -0.0 compare equal but are different f64s.
-    return a == b and math.copysign(1, a) == math.copysign(1, b)
+def same_cell(a: str, b: str) -> bool:
+    """The same f64 (NaN equals NaN, 0.0 and -0.0 differ), or the same text."""
+    try:
+        x, y = float(a), float(b)
+    except ValueError:
+        return a == b
+    if math.isnan(x) or math.isnan(y):
+        return math.isnan(x) and math.isnan(y)
+    return x == y and math.copysign(1, x) == math.copysign(1, y)
 
 
 def read_csv(path: Path):
     with path.open(newline="") as f:
         rows = list(csv.reader(f))
-    return rows[0], [[float(c) for c in row] for row in rows[1:]]
+    return rows[0], rows[1:]
 
 
 def compare_csv(a: Path, b: Path, columns=None) -> list:
@@ -49,31 +56,46 @@ def compare_csv(a: Path, b: Path, columns=None) -> list:
         return [f"{b}: {len(rb)} rows != {len(ra)}"]
     cols = range(len(ha)) if columns is None else columns
     for k, (x, y) in enumerate(zip(ra, rb)):
+        if len(x) != len(ha) or len(y) != len(ha):
+            return [f"{b}: row {k + 1}: {len(y)} cells, {len(x)} in {a}, header {len(ha)}"]
         for c in cols:
-            if not same_float(x[c], y[c]):
-                return [f"{b}: row {k + 1} column {ha[c]}: {y[c]!r} != {x[c]!r}"]
+            if not same_cell(x[c], y[c]):
+                return [f"{b}: row {k + 1} column {ha[c]}: {y[c]} != {x[c]}"]
     return []
 
 
+def run_files(root: Path) -> set:
+    """The files of a run directory, relative to it, checkpoints left out."""
+    if not root.is_dir():
+        return set()
+    return {
+        p.relative_to(root)
+        for p in root.rglob("*")
+        if p.is_file() and p.relative_to(root).parts[0] != "checkpoints"
+    }
+
+
 def compare_run(a: Path, b: Path) -> list:
-    errors = []
-    files = ["frames.pvd", "picture.png", "case.resolved.toml"]
-    frames = sorted(p.name for p in (a / "frames").glob("*.vtu"))
-    if frames != sorted(p.name for p in (b / "frames").glob("*.vtu")):
-        errors.append(f"{b}/frames: other frame files than {a}/frames")
-    files += [f"frames/{f}" for f in frames]
-    for f in files:
-        if not (b / f).is_file() or (a / f).read_bytes() != (b / f).read_bytes():
-            errors.append(f"{b / f}: differs from {a / f}")
-    sa = json.loads((a / "summary.json").read_text())
-    sb = json.loads((b / "summary.json").read_text())
-    for key in sorted(set(sa) | set(sb)):
-        if key not in WALL_CLOCK and sa.get(key) != sb.get(key):
-            errors.append(f"{b}/summary.json: {key} = {sb.get(key)!r} != {sa.get(key)!r}")
-    for f in ["steps.csv", "forces.csv"]:
-        if (a / f).exists() or (b / f).exists():
+    """Differences between run directories a and b (none: the same outputs)."""
+    fa, fb = run_files(a), run_files(b)
+    errors = [
+        f"{(b if f in fb else a) / f}: only in {'AFTER' if f in fb else 'BEFORE'}"
+        for f in sorted(fa ^ fb)
+    ]
+    for f in sorted(fa & fb):
+        name = str(f)
+        if name == "summary.json":
+            sa = json.loads((a / f).read_text())
+            sb = json.loads((b / f).read_text())
+            for key in sorted(set(sa) | set(sb)):
+                if key not in WALL_CLOCK and sa.get(key) != sb.get(key):
+                    errors.append(f"{b / f}: {key} = {sb.get(key)!r} != {sa.get(key)!r}")
+        elif name in ("steps.csv", "forces.csv"):
             errors += compare_csv(a / f, b / f)
-    errors += compare_csv(a / "timings.csv", b / "timings.csv", columns=[0])
+        elif name == "timings.csv":
+            errors += compare_csv(a / f, b / f, columns=[0])
+        elif (a / f).read_bytes() != (b / f).read_bytes():
+            errors.append(f"{b / f}: differs from {a / f}")
     return errors
 
 

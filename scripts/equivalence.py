@@ -10,13 +10,15 @@
 The cases are shortened copies of cases/demo.toml, the four cases in cases/verification/
 and a small Re = 40 cylinder (from validation/cylinder-re40.toml), run one after another
 with RAYON_NUM_THREADS=1 (the thread count is fixed so that a reduction order cannot
-differ between the two runs). Compared:
+differ between the two runs). Each case's outputs are compared by
+scripts/compare_outputs.py (`compare_run`, the one home of the comparison):
   - frames/*.vtu, frames.pvd, picture.png, case.resolved.toml: byte for byte;
-  - summary.json: byte for byte once the wall-clock fields (wall_seconds,
+  - summary.json: the same JSON once the wall-clock fields (wall_seconds,
     steps_per_second) are removed;
   - steps.csv, forces.csv: same header, and every cell read back as the same f64
-    (so a change of number formatting alone passes, any change of value fails).
-timings.csv is wall-clock only and is not compared.
+    (so a change of number formatting alone passes, any change of value fails);
+  - timings.csv is wall-clock only: its header and step column;
+  - a file in one tree and not the other is a difference (checkpoints/ left out).
 
 The case files are always those of this checkout, so both builds run the same inputs.
 `baseline` builds into target/equivalence-base (its own target directory, seeded with a
@@ -25,13 +27,15 @@ afterwards. Typical use:
 
     scripts/equivalence.py baseline main /tmp/base && scripts/equivalence.py check /tmp/base
 """
-import json
 import os
 import re
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from compare_outputs import compare_run, run_files  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -53,9 +57,6 @@ CASES = [
       "time": {"t_end": "3.0"},
       "output": {"frame_interval": "1.0"}}),
 ]
-
-WALL_CLOCK = {"wall_seconds", "steps_per_second"}
-
 
 def edit_case(text, overrides):
     """Replace `key = value` lines inside the given [section]s (or [[section]]s)."""
@@ -90,57 +91,12 @@ def run_cases(binary, dest):
             print(f"{name}: exit {r.returncode}", flush=True)
 
 
-def csv_equal(a, b):
-    la, lb = a.read_text().splitlines(), b.read_text().splitlines()
-    if len(la) != len(lb):
-        return f"{len(la)} vs {len(lb)} lines"
-    if la[:1] != lb[:1]:
-        return "headers differ"
-    for n, (ra, rb) in enumerate(zip(la[1:], lb[1:]), start=2):
-        ca, cb = ra.split(","), rb.split(",")
-        if len(ca) != len(cb):
-            return f"line {n}: {len(ca)} vs {len(cb)} cells"
-        for k, (x, y) in enumerate(zip(ca, cb)):
-            try:
-                same = float(x) == float(y) or (x == y)
-            except ValueError:
-                same = x == y
-            if not same:
-                return f"line {n} column {k}: {x} vs {y}"
-    return None
-
-
-def summary_text(path):
-    d = json.loads(path.read_text())
-    for k in WALL_CLOCK:
-        d.pop(k, None)
-    return json.dumps(d, indent=1)
-
-
 def compare(base, other):
     bad = 0
     for name, _, _ in CASES:
         b, o = base / name, other / name
-        files = sorted(p.relative_to(b) for p in b.rglob("*") if p.is_file())
-        others = sorted(p.relative_to(o) for p in o.rglob("*") if p.is_file()) if o.exists() else []
-        diffs = []
-        for extra in sorted(set(files) ^ set(others)):
-            if extra.parts[0] != "checkpoints":
-                diffs.append(f"{extra}: only in one tree")
-        checked = 0
-        for rel in files:
-            if rel not in others or rel.parts[0] == "checkpoints" or rel.name == "timings.csv":
-                continue
-            fb, fo = b / rel, o / rel
-            if rel.name in ("steps.csv", "forces.csv"):
-                why = csv_equal(fb, fo)
-            elif rel.name == "summary.json":
-                why = None if summary_text(fb) == summary_text(fo) else "differs (less wall clock)"
-            else:
-                why = None if fb.read_bytes() == fo.read_bytes() else "bytes differ"
-            checked += 1
-            if why:
-                diffs.append(f"{rel}: {why}")
+        checked = len(run_files(b) & run_files(o))
+        diffs = compare_run(b, o)
         print(f"{name}: {checked} files compared, {len(diffs)} differ")
         for d in diffs:
             print(f"    {d}")
