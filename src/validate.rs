@@ -333,7 +333,8 @@ pub fn load_fv_reference(path: Option<&Path>) -> std::result::Result<FvReference
     }
 }
 
-fn fmt_opt(v: Option<f64>, digits: usize) -> String {
+/// `v` with `digits` decimals, or "n/a".
+pub(crate) fn fmt_opt(v: Option<f64>, digits: usize) -> String {
     v.map(|x| format!("{x:.digits$}"))
         .unwrap_or_else(|| "n/a".into())
 }

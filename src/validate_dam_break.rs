@@ -5,13 +5,14 @@
 //! results.json (the pictures are drawn during the run and kept).
 
 use crate::config::{parse_case, Case};
-use crate::diagnostics::front::{self, fluid_neighbour_counts};
+use crate::diagnostics::front;
 use crate::io::atomic::{write_atomic, write_json_atomic};
 use crate::kernel;
 use crate::neighbours::CellGrid;
 use crate::particles::{Kind, Particles};
 use crate::plot::{Plot, Series, Style, PALETTE};
 use crate::scheme::Simulation;
+use crate::validate::fmt_opt;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -51,9 +52,9 @@ pub struct Options {
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 pub struct Sample {
     pub t: f64,
-    /// Front distance from the left wall ([`front::measure`]).
+    /// Front distance from the left wall over a ([`front::ColumnMeasures`]).
     pub front: Option<f64>,
-    /// Column height at the left wall.
+    /// Column height at the left wall over a.
     pub height: Option<f64>,
     /// Sum of the fluid particle volumes.
     pub volume: f64,
@@ -155,19 +156,17 @@ fn sample(sim: &Simulation, a: [f64; 2]) -> Sample {
     let p = &sim.particles;
     let d = &sim.case.domain;
     let (h, dx) = (sim.params.h, sim.params.dx);
-    // As front::measure, with the counts kept for the bulk selection.
-    let fluid: Vec<bool> = p.kind.iter().map(|&k| k == Kind::Fluid).collect();
-    let counts = fluid_neighbour_counts(&p.x, &p.y, &fluid, 2.0 * h, &sim.period);
-    let k = front::MIN_NEIGHBOURS;
-    let z = front::front_x(&p.x, &counts, k, dx).map(|f| f - d.x[0]);
-    let height =
-        front::column_height(&p.x, &p.y, &counts, k, d.x[0], 2.0 * dx, dx).map(|t| t - d.y[0]);
+    let counts = front::body_counts(p, &sim.period, h);
+    let m = front::ColumnMeasures::of(p, &counts, dx, d.x[0], d.y[0]);
     let grid = CellGrid::build(&p.x, &p.y, 2.0 * h, &sim.period);
-    let volume: f64 = (0..p.len()).filter(|&i| fluid[i]).map(|i| p.vol[i]).sum();
+    let volume: f64 = (0..p.len())
+        .filter(|&i| p.kind[i] == Kind::Fluid)
+        .map(|i| p.vol[i])
+        .sum();
     Sample {
         t: sim.t,
-        front: z.map(|f| f / a[0]),
-        height: height.map(|t| t / a[0]),
+        front: m.front.map(|f| f / a[0]),
+        height: m.height.map(|t| t / a[0]),
         volume,
         occupied: bulk_kernel_sum(p, &grid, &counts, h).map(|s| volume / s),
     }
@@ -233,8 +232,8 @@ pub fn run_one(dx: f64, opts: &Options) -> std::result::Result<Run, String> {
                 "{tag}: t {:6.3} (T {:5.2})  front {}  height {}  min wall distance {:.2e}  {:.0} s",
                 sim.t,
                 big_t,
-                fmt(s.front, 3),
-                fmt(s.height, 3),
+                fmt_opt(s.front, 3),
+                fmt_opt(s.height, 3),
                 min_wd,
                 start.elapsed().as_secs_f64()
             );
@@ -298,15 +297,14 @@ pub fn report_only(out: &Path) -> std::result::Result<Vec<Run>, String> {
     Ok(runs)
 }
 
-fn fmt(v: Option<f64>, digits: usize) -> String {
-    v.map(|x| format!("{x:.digits$}"))
-        .unwrap_or_else(|| "n/a".into())
-}
-
 /// T of a run (Martin & Moyce's time) at simulated time t.
 fn big_t(r: &Run, t: f64) -> f64 {
-    // g = 1 in the case file; the factor is sqrt(2 g / a).
-    t * (2.0 / r.column[0]).sqrt()
+    t * time_factor(r)
+}
+
+/// T / t = sqrt(2 g / a), with g = 1 of the case file (`t_scale` during the run).
+fn time_factor(r: &Run) -> f64 {
+    (2.0 / r.column[0]).sqrt()
 }
 
 /// Linear interpolation of a sampled quantity at T; None outside the samples or where
@@ -581,7 +579,7 @@ pub fn report(runs: &[Run], figures: &[(String, String)]) -> String {
             let occ = at_t(r, t, |x| x.occupied);
             s.push_str(&format!(
                 " {} | {} |",
-                fmt(at_t(r, t, |x| x.height), 3),
+                fmt_opt(at_t(r, t, |x| x.height), 3),
                 match (occ, v0) {
                     (Some(v), Some(v0)) => format!("{:+.2}%", 100.0 * (v / v0 - 1.0)),
                     _ => "-".into(),
@@ -706,7 +704,7 @@ fn write_figures(runs: &[Run], out: &Path) -> std::io::Result<Vec<(String, Strin
                     file.clone(),
                     format!(
                         "Particles at T = {t:.2} (t = {:.3}), dx = {}, coloured by speed",
-                        t / (2.0 / r.column[0]).sqrt(),
+                        t / time_factor(r),
                         r.dx
                     ),
                 ));
@@ -775,7 +773,8 @@ mod tests {
                 }
             }
             let fluid = vec![true; p.len()];
-            let counts = fluid_neighbour_counts(&p.x, &p.y, &fluid, 2.0 * h, &Periodicity::none());
+            let counts =
+                front::fluid_neighbour_counts(&p.x, &p.y, &fluid, 2.0 * h, &Periodicity::none());
             // Bulk: (30 - 4)^2 particles (two layers at each edge excluded).
             assert_eq!(
                 counts.iter().filter(|&&c| c >= BULK_NEIGHBOURS).count(),

@@ -90,8 +90,15 @@ pub fn column_height(
         .map(|m| m + 0.5 * dx)
 }
 
+/// [`fluid_neighbour_counts`] of the fluid particles of `p` within the kernel support
+/// 2h: what [`ColumnMeasures::of`] selects the fluid body by.
+pub fn body_counts(p: &Particles, period: &Periodicity, h: f64) -> Vec<usize> {
+    let fluid: Vec<bool> = p.kind.iter().map(|&k| k == Kind::Fluid).collect();
+    fluid_neighbour_counts(&p.x, &p.y, &fluid, 2.0 * h, period)
+}
+
 /// Front and column height of a state, measured from the left wall at `x_wall`; the
-/// height is measured above `y_bed`. Uses the fluid particles only; the support is 2h.
+/// height is measured above `y_bed`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ColumnMeasures {
     /// Distance of the front from the wall.
@@ -100,20 +107,14 @@ pub struct ColumnMeasures {
     pub height: Option<f64>,
 }
 
-pub fn measure(
-    p: &Particles,
-    period: &Periodicity,
-    h: f64,
-    dx: f64,
-    x_wall: f64,
-    y_bed: f64,
-) -> ColumnMeasures {
-    let fluid: Vec<bool> = p.kind.iter().map(|&k| k == Kind::Fluid).collect();
-    let counts = fluid_neighbour_counts(&p.x, &p.y, &fluid, 2.0 * h, period);
-    ColumnMeasures {
-        front: front_x(&p.x, &counts, MIN_NEIGHBOURS, dx).map(|f| f - x_wall),
-        height: column_height(&p.x, &p.y, &counts, MIN_NEIGHBOURS, x_wall, 2.0 * dx, dx)
-            .map(|t| t - y_bed),
+impl ColumnMeasures {
+    /// The measures from the [`body_counts`] of `p` (spacing `dx`).
+    pub fn of(p: &Particles, counts: &[usize], dx: f64, x_wall: f64, y_bed: f64) -> Self {
+        ColumnMeasures {
+            front: front_x(&p.x, counts, MIN_NEIGHBOURS, dx).map(|f| f - x_wall),
+            height: column_height(&p.x, &p.y, counts, MIN_NEIGHBOURS, x_wall, 2.0 * dx, dx)
+                .map(|t| t - y_bed),
+        }
     }
 }
 

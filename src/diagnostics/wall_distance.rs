@@ -4,7 +4,7 @@
 //! [`WallFrame`] (Morris, Fox & Zhu 1997): the wall line lies `wall_dist` along that
 //! particle's normal.
 
-use crate::neighbours::CellGrid;
+use crate::neighbours::{CellGrid, Pair};
 use crate::particles::{Kind, Particles, Periodicity};
 use crate::scheme::boundary::WallFrame;
 
@@ -28,27 +28,24 @@ pub fn distance_to_wall(
     period: &Periodicity,
     i: usize,
 ) -> Option<f64> {
-    let mut best: Option<(f64, usize)> = None;
+    // The nearest wall boundary particle as a pair of i, for `WallFrame::nearest`.
+    let mut best: Option<Pair> = None;
     grid.for_each_near(p.x[i], p.y[i], |k| {
-        let k = k as usize;
-        if k < p.len() && p.kind[k] == Kind::Wall {
-            let (dx, dy) = period.min_image(p.x[k] - p.x[i], p.y[k] - p.y[i]);
-            let r2 = dx * dx + dy * dy;
-            if best.is_none_or(|(b, _)| r2 < b) {
-                best = Some((r2, k));
+        let j = k as usize;
+        if j < p.len() && p.kind[j] == Kind::Wall {
+            let (dx, dy) = period.min_image(p.x[j] - p.x[i], p.y[j] - p.y[i]);
+            let q = Pair {
+                j: k,
+                dx,
+                dy,
+                f: 0.0,
+            };
+            if best.is_none_or(|b| q.r2() < b.r2()) {
+                best = Some(q);
             }
         }
     });
-    let (_, k) = best?;
-    let (dx, dy) = period.min_image(p.x[k] - p.x[i], p.y[k] - p.y[i]);
-    let d = p.wall_dist[k];
-    let frame = WallFrame {
-        sx: dx + d * p.nx[k],
-        sy: dy + d * p.ny[k],
-        nx: p.nx[k],
-        ny: p.ny[k],
-    };
-    Some(frame.d_fluid())
+    Some(WallFrame::nearest(p, std::slice::from_ref(&best?))?.d_fluid())
 }
 
 /// Count the fluid particles closer to a wall than `threshold` (the run uses dx/4) and
