@@ -7,6 +7,7 @@
 use crate::neighbours::{CellGrid, Pair};
 use crate::particles::{Kind, Particles, Periodicity};
 use crate::scheme::boundary::WallFrame;
+use rayon::prelude::*;
 
 /// Fluid particles nearer a wall line than a threshold, and the nearest seen.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -56,22 +57,25 @@ pub fn wall_proximity(
     period: &Periodicity,
     threshold: f64,
 ) -> WallProximity {
-    let mut out = WallProximity {
-        near: 0,
-        min_distance: f64::INFINITY,
-    };
-    for i in 0..p.len() {
-        if p.kind[i] != Kind::Fluid {
-            continue;
-        }
-        if let Some(d) = distance_to_wall(p, grid, period, i) {
-            if d < threshold {
-                out.near += 1;
-            }
-            out.min_distance = out.min_distance.min(d);
-        }
-    }
-    out
+    // A count and a minimum: any reduction order gives the serial loop's result.
+    (0..p.len())
+        .into_par_iter()
+        .filter(|&i| p.kind[i] == Kind::Fluid)
+        .filter_map(|i| distance_to_wall(p, grid, period, i))
+        .map(|d| WallProximity {
+            near: (d < threshold) as usize,
+            min_distance: d,
+        })
+        .reduce(
+            || WallProximity {
+                near: 0,
+                min_distance: f64::INFINITY,
+            },
+            |a, b| WallProximity {
+                near: a.near + b.near,
+                min_distance: a.min_distance.min(b.min_distance),
+            },
+        )
 }
 
 #[cfg(test)]

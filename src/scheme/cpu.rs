@@ -8,7 +8,6 @@ use super::predictor::{self, PredictorVectors, ViscousWork};
 use super::pressure::{self, Near, PressureVectors, PressureWork};
 use super::shifting::{self, GhostSet, Ghosts};
 use super::{boundary, free_surface, StepError};
-use crate::config::OutletPressure;
 use crate::diagnostics::wall_distance;
 use crate::linalg::{BicgstabWorkspace, SolveStats};
 use crate::neighbours::{self, CellGrid};
@@ -86,11 +85,11 @@ impl Backend for CpuBackend {
     fn open_boundary_values(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
         let p = &mut *s.particles;
         open_boundary::set_inlet_velocity(p, ctx.case);
-        if let Some((x_out, len)) = ctx.open.outlet {
+        if let Some((x_out, _)) = ctx.open.outlet {
             open_boundary::interpolate_outlet(p, s.grid, ctx.period, x_out);
-            if ctx.case.outlet.pressure == OutletPressure::Zero {
-                outlet_zero_pressure(p, x_out + 0.5 * len);
-            }
+        }
+        if let Some(from) = ctx.outlet_zero_from() {
+            outlet_zero_pressure(p, from);
         }
     }
 
@@ -287,11 +286,11 @@ fn check_inside(p: &Particles, ctx: &StepContext<'_>) -> Result<(), StepError> {
     let period = ctx.period;
     // Slack of one spacing: a particle may touch the wall line between steps.
     let e = ctx.params.dx;
+    let (px, py) = (!period.periodic_x, !period.periodic_y);
     for i in 0..p.len() {
         if p.kind[i] != Kind::Fluid {
             continue;
         }
-        let (px, py) = (!period.periodic_x, !period.periodic_y);
         let side = [
             (px && p.x[i] < d.x[0] - e, "left", d.left),
             (px && p.x[i] > d.x[1] + e, "right", d.right),

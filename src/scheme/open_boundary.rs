@@ -77,12 +77,6 @@ pub struct Transfers {
     pub recycled: usize,
 }
 
-/// Kind changes at the end of a step: an inlet boundary particle that crossed the inlet
-/// line melts into fluid; fluid that crossed the outlet line becomes an outlet particle;
-/// an outlet particle past the buffer is recycled to the inlet as a dummy of the lane with
-/// the fewest particles (ties: the lane whose last particle is nearest the inlet line),
-/// one spacing behind that lane's last particle. Then in each lane the particle nearest
-/// the inlet line is the boundary particle and the others are its dummies.
 /// Per-lane counts of [`transfer`], kept between steps so that their storage is reused.
 #[derive(Debug, Clone, Default)]
 pub struct LaneWork {
@@ -91,6 +85,12 @@ pub struct LaneWork {
     front: Vec<usize>,
 }
 
+/// Kind changes at the end of a step: an inlet boundary particle that crossed the inlet
+/// line melts into fluid; fluid that crossed the outlet line becomes an outlet particle;
+/// an outlet particle past the buffer is recycled to the inlet as a dummy of the lane with
+/// the fewest particles (ties: the lane whose last particle is nearest the inlet line),
+/// one spacing behind that lane's last particle. Then in each lane the particle nearest
+/// the inlet line is the boundary particle and the others are its dummies.
 pub fn transfer(
     p: &mut Particles,
     ob: &OpenBoundaries,
@@ -163,12 +163,7 @@ pub fn transfer(
 }
 
 /// In each lane the inlet particle nearest the inlet line is the boundary particle; the
-/// others are dummies linked to it.
-pub fn designate_lanes(p: &mut Particles, lanes: usize) {
-    designate_lanes_with(p, lanes, &mut Vec::new());
-}
-
-/// As [`designate_lanes`], with the storage of `front` for each lane's front particle.
+/// others are dummies linked to it. `front` is storage for each lane's front particle.
 pub fn designate_lanes_with(p: &mut Particles, lanes: usize, front: &mut Vec<usize>) {
     front.clear();
     front.resize(lanes, usize::MAX);
