@@ -22,7 +22,7 @@
 use crate::linalg::SolveStats;
 use crate::operators;
 use crate::particles::Particles;
-use crate::scheme::pressure::Near;
+use crate::scheme::pressure::{self, Near};
 
 /// The pinned system of one step: its particles, neighbours, rows solved for and pin.
 #[derive(Clone, Copy)]
@@ -44,11 +44,7 @@ pub fn neg_laplacian_row(sys: &Pinned<'_>, i: usize, f: &[f64]) -> f64 {
     let mut s = 0.0;
     for q in near.lists.of(i) {
         let j = q.j as usize;
-        let c = if p.kind[j].is_dummy() {
-            p.link[j] as usize
-        } else {
-            j
-        };
+        let c = pressure::column(p, j);
         if c == i {
             continue;
         }

@@ -94,13 +94,6 @@ pub fn pressure_matrix_into(
     } else {
         (0..n).find(|&i| active[i]).unwrap_or(usize::MAX)
     };
-    let col_of = |j: usize| -> usize {
-        if pp.kind[j].is_dummy() {
-            pp.link[j] as usize
-        } else {
-            j
-        }
-    };
     let row = |i: usize, e: &mut Vec<(u32, f64)>| {
         if !active[i] || i == pin {
             e.push((i as u32, 1.0));
@@ -109,7 +102,7 @@ pub fn pressure_matrix_into(
         let k = 2.0 * geo.lap_l[i];
         let mut diag = 0.0;
         for q in lists.of(i) {
-            let c = col_of(q.j as usize);
+            let c = column(pp, q.j as usize);
             if c == i {
                 continue;
             }
@@ -124,6 +117,17 @@ pub fn pressure_matrix_into(
     assemble_into(n, row, &mut m.a, assembly);
     m.pin = pin;
     m.has_dirichlet = has_dirichlet;
+}
+
+/// The column of neighbour j in the pressure matrix: a dummy's dp is its boundary
+/// particle's (section 2.3), so its coefficient goes into that particle's column.
+#[inline]
+pub fn column(p: &Particles, j: usize) -> usize {
+    if p.kind[j].is_dummy() {
+        p.link[j] as usize
+    } else {
+        j
+    }
 }
 
 /// The vectors the pressure stage reads and writes.
@@ -144,7 +148,8 @@ pub struct PressureVectors<'a> {
 /// A dummy's dp equals its boundary particle's, so its coefficient is summed into that
 /// column (section 2.3); free-surface particles have dp = 0 (Dirichlet, p = 0).
 /// Without any Dirichlet row (closed or periodic domains) the system is singular up to
-/// a constant: the source's mean is removed and one row is pinned to dp = 0.
+/// a constant: the source's mean is removed, one row is pinned to dp = 0, and the pinned
+/// row's equation is closed with a uniform source (`compatibility`).
 pub fn pressure_increment(
     p: &mut Particles,
     near: Near<'_>,
