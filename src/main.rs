@@ -307,6 +307,7 @@ fn validate_dam_break(args: ValidateArgs) -> ExitCode {
         ("--upstream", args.upstream.is_some()),
         ("--downstream", args.downstream.is_some()),
         ("--compare", !args.compare.is_empty()),
+        ("--reference", args.reference.is_some()),
     ] {
         if given {
             eprintln!("error: `{name}` is an option of cylinder-steady, not of dam-break");

@@ -741,16 +741,18 @@ fn dam_break_bad_options_exit_2_writing_nothing() {
         assert!(!out.exists(), "nothing written for a bad option");
     }
     // A cylinder-steady option is refused, not ignored.
-    let o = isph(
-        &["validate", "dam-break", "--cfl", "0.1", "--out", arg(&out)],
-        &dir,
-    );
-    assert_exit(&o, 2);
-    assert!(
-        stderr(&o).contains("`--cfl` is an option of cylinder-steady"),
-        "{}",
-        stderr(&o)
-    );
-    assert!(!out.exists());
+    for (flag, value) in [("--cfl", "0.1"), ("--reference", "fv.json")] {
+        let o = isph(
+            &["validate", "dam-break", flag, value, "--out", arg(&out)],
+            &dir,
+        );
+        assert_exit(&o, 2);
+        let err = stderr(&o);
+        assert!(
+            err.contains(&format!("`{flag}` is an option of cylinder-steady")),
+            "{err}"
+        );
+        assert!(!out.exists());
+    }
     fs::remove_dir_all(&dir).unwrap();
 }
