@@ -300,6 +300,45 @@ fn dam_break_front_meets_a_dry_bed_at_zero_pressure() {
     }
 }
 
+/// Contact line (src/scheme/contact.rs): walls whose fluid neighbours are all at the free
+/// surface never pull. Dam break at dx = 0.04 to t = 1.5 (the front slides along the bed,
+/// and a film is left on the left wall): after every step every such wall has p at or
+/// above its static bound p_s = rho g . (x_b - x_s) (to round-off: the condition sets
+/// p = p_s where the fluid separates). Before the condition these walls fell below it from the
+/// first step (the left wall beside the column top), reached p = -0.25 under the toe at
+/// dx = 0.02, and at dx = 0.04 a particle pulled into the left wall left the domain.
+#[test]
+fn dam_break_contact_walls_never_pull() {
+    let mut c = case(
+        &std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/cases/dam-break.toml"))
+            .unwrap(),
+    );
+    c.resolution.dx = 0.04;
+    let mut sim = Simulation::new(c);
+    let g = (sim.params.gx, sim.params.gy);
+    let mut seen = 0;
+    while sim.t < 1.5 {
+        sim.advance()
+            .unwrap_or_else(|e| panic!("step {} t {}: {e}", sim.step, sim.t));
+        let walls = isph::scheme::contact::contact_walls(&sim.particles, &sim.lists, g);
+        seen += walls.len();
+        for &(i, ps) in &walls {
+            let p = &sim.particles;
+            // p^n + (p_s - p^n) rounds: 1e-12 of the pressure scale rho g H = 2.
+            assert!(
+                p.p[i] >= ps - 1e-12,
+                "t {}: contact wall at ({:.3}, {:.3}) has p = {} below p_s = {ps}",
+                sim.t,
+                p.x[i],
+                p.y[i],
+                p.p[i]
+            );
+        }
+    }
+    // The check is not empty: contact walls exist along the way.
+    assert!(seen > 100, "{seen}");
+}
+
 /// Small-amplitude standing wave (a/d = 0.02) in a tank of length L = 2, depth d = 1,
 /// mode k = pi/L: the period of the surface elevation at the left wall is within 2% of
 /// linear theory, omega^2 = g k tanh(k d).

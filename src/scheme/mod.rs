@@ -3,6 +3,7 @@
 pub mod assemble;
 pub mod boundary;
 pub mod compatibility;
+pub mod contact;
 pub mod free_surface;
 pub mod open_boundary;
 pub mod shifting;
@@ -408,6 +409,7 @@ impl Simulation {
             &opts,
             pk,
             outlet_zero_from,
+            (self.params.gx, self.params.gy),
         )?;
         check_finite(p, "pressure", &s.dp)?;
         sec.pressure = lap();
@@ -923,6 +925,7 @@ fn pressure_increment(
     opts: &SolverOptions,
     pk: PrecondKind,
     outlet_zero_from: Option<f64>,
+    g: (f64, f64),
 ) -> Result<SolveStats, StepError> {
     let n = p.len();
     if rhie_chow {
@@ -931,7 +934,7 @@ fn pressure_increment(
         operators::divergence(&p.u, &p.v, &p.vol, lists, geo, div);
     }
     let PressureMatrix {
-        a,
+        mut a,
         active,
         pin,
         has_dirichlet,
@@ -958,6 +961,15 @@ fn pressure_increment(
     dp.fill(0.0);
     let pc = preconditioner(&a, pk, "pressure")?;
     let mut st = solve(&a, pc.as_ref(), rhs, dp, opts, ws, "pressure")?;
+    if has_dirichlet {
+        let walls = contact::contact_walls(p, lists, g);
+        let resolve = |a: &CsrMatrix, b: &[f64], x: &mut [f64]| {
+            let pc = preconditioner(a, pk, "pressure")?;
+            Ok(solve(a, pc.as_ref(), b, x, opts, ws, "pressure")?.iterations)
+        };
+        let (_, it) = contact::unilateral_walls(&mut a, rhs, dp, &p.p, &walls, resolve)?;
+        st.iterations += it;
+    }
     if !has_dirichlet && pin != usize::MAX {
         let pin_rhs = -div[pin] / dt - mean;
         let solve1 = |b: &[f64], x: &mut [f64]| solve(&a, pc.as_ref(), b, x, opts, ws, "pressure");
