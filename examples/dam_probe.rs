@@ -92,13 +92,25 @@ fn main() {
                     .collect();
                 let nfs = kinds.iter().filter(|s| s.ends_with('*')).count();
                 let nwall = kinds.iter().filter(|s| s.starts_with("Wall")).count();
+                // Interior rows whose M_i has a small eigenvalue (Marrone et al. 2010:
+                // lambda <= 0.2 is at the free surface for certain).
+                let low: Vec<usize> = (0..p.len())
+                    .filter(|&i| {
+                        p.kind[i] == Kind::Fluid
+                            && !p.is_free_surface(i)
+                            && isph::operators::min_eigenvalue(&sim.geo.m[i]) <= 0.2
+                    })
+                    .collect();
                 println!(
-                    "  max div {:.3e} at ({:.3},{:.3}) p {:.3} nb {} fs-nb {nfs} wall-nb {nwall}",
+                    "  max div {:.3e} at ({:.3},{:.3}) p {:.3} nb {} fs-nb {nfs} wall-nb {nwall} lambda_min {:.3}; interior rows with lambda <= 0.2: {} (|p| max {:.3})",
                     d[k],
                     p.x[k],
                     p.y[k],
                     p.p[k],
-                    kinds.len()
+                    kinds.len(),
+                    isph::operators::min_eigenvalue(&sim.geo.m[k]),
+                    low.len(),
+                    low.iter().map(|&i| p.p[i].abs()).fold(0.0, f64::max)
                 );
             }
             if std::env::var("NEG").is_ok() {
@@ -133,6 +145,63 @@ fn main() {
                     }
                 }
                 println!("  rows with negative Laplacian weights: {rows}, worst neg/pos {worst:.3} at ({:.3},{:.3}) nb {}", worst_at.0, worst_at.1, worst_at.2);
+            }
+            if std::env::var("MU").is_ok() {
+                // Diagonal of the projection's feedback: for a pressure increment at one
+                // interior particle i, mu_ii = -(D G)_ii / A_ii with A = -lap the PPE
+                // matrix and D G the divergence of the corrected gradient that corrects
+                // the fluid velocities. The incremental projection is stable for a mode
+                // with 0 < mu < 4/3 (its per-step map z^2 - 2(1-mu) z + (1-mu)).
+                let p = &sim.particles;
+                let geo = &sim.geo;
+                let (mut bad, mut mu_max, mut mu_min, mut at) =
+                    (0, f64::MIN, f64::MAX, (0.0, 0.0, 0usize));
+                for i in 0..p.len() {
+                    if p.kind[i] != Kind::Fluid || p.is_free_surface(i) {
+                        continue;
+                    }
+                    let (mut sx, mut sy, mut a) = (0.0, 0.0, 0.0);
+                    for q in sim.lists.of(i) {
+                        let w = q.f * p.vol[q.j as usize];
+                        sx += w * q.dx;
+                        sy += w * q.dy;
+                        a += isph::operators::laplacian_coeff(geo, i, q, &p.vol);
+                    }
+                    let a = 2.0 * geo.lap_l[i] * a;
+                    // The air term (free_surface::add_air_pressure) cancels the self term
+                    // of a particle that sees the free surface.
+                    let sees_surface = sim.lists.of(i).iter().any(|q| {
+                        let j = q.j as usize;
+                        p.kind[j] == Kind::Fluid && p.is_free_surface(j)
+                    });
+                    let (gix, giy) = if sees_surface && std::env::var("MU_PLAIN").is_err() {
+                        (0.0, 0.0)
+                    } else {
+                        isph::operators::apply_sym(&geo.g[i], -sx, -sy)
+                    };
+                    let mut dg = 0.0;
+                    for q in sim.lists.of(i) {
+                        let k = q.j as usize;
+                        let (gkx, gky) = if p.kind[k] == Kind::Fluid {
+                            let w = -q.f * p.vol[i];
+                            isph::operators::apply_sym(&geo.g[k], w * q.dx, w * q.dy)
+                        } else {
+                            (0.0, 0.0)
+                        };
+                        let (wx, wy) = isph::operators::gradient_weight(geo, i, q, &p.vol);
+                        dg += (gkx - gix) * wx + (gky - giy) * wy;
+                    }
+                    let mu = -dg / a;
+                    if !(0.0..=4.0 / 3.0).contains(&mu) {
+                        bad += 1;
+                    }
+                    if mu > mu_max {
+                        mu_max = mu;
+                        at = (p.x[i], p.y[i], sim.lists.of(i).len());
+                    }
+                    mu_min = mu_min.min(mu);
+                }
+                println!("  rows with mu_ii outside (0, 4/3): {bad}; mu in [{mu_min:.3}, {mu_max:.3}], max at ({:.3},{:.3}) nb {}", at.0, at.1, at.2);
             }
             if std::env::var("WALLS").is_ok() {
                 let p = &sim.particles;

@@ -5,7 +5,7 @@
 use isph::neighbours::{self, CellGrid, NeighbourLists};
 use isph::operators::{self, Geometry};
 use isph::particles::{Kind, Particles, Periodicity};
-use isph::scheme::free_surface::{detect, Detection};
+use isph::scheme::free_surface::{add_air_pressure, detect, Detection};
 use isph::scheme::shifting::{ghosts, shift_vectors, ShiftParams};
 use std::collections::HashSet;
 
@@ -329,5 +329,80 @@ fn thin_sheets_are_all_free_surface() {
         detect_all(&mut s);
         let missed: Vec<(i32, i32)> = sites.difference(&flagged_sites(&s)).cloned().collect();
         assert!(missed.is_empty(), "{layers} layers: not flagged {missed:?}");
+    }
+}
+
+/// Divergence at i of the corrected gradient of a pressure spike at i alone (plus the
+/// air term where given): -(D G)_ii / (-lap)_ii is the mu of the incremental projection's
+/// per-step feedback, unstable where negative (src/scheme/free_surface.rs).
+fn spike_divergence(s: &Set, i: usize, air: bool) -> f64 {
+    let n = s.p.len();
+    let mut f = vec![0.0; n];
+    f[i] = 1.0;
+    let (mut gx, mut gy) = (vec![0.0; n], vec![0.0; n]);
+    operators::gradient(&f, &s.p.vol, &s.lists, &s.geo, &mut gx, &mut gy);
+    if air {
+        add_air_pressure(&s.p, &s.lists, &s.geo, &f, None, &mut gx, &mut gy);
+    }
+    let mut d = vec![0.0; n];
+    operators::divergence(&gx, &gy, &s.p.vol, &s.lists, &s.geo, &mut d);
+    d[i]
+}
+
+/// A pressure spike beside the free surface expands, with the air term: on a square
+/// block (flat surfaces and corners, the support cut by air) the divergence of the
+/// gradient of a spike at any interior particle is negative (mu > 0). On a regular
+/// lattice the plain gradient passes this too (its self term |b_i|^2 loses to the
+/// neighbours' terms); it fails on the disordered, few-neighbour rows of the dam-break
+/// toe, which `verification/solver.rs` runs through.
+#[test]
+fn pressure_spike_beside_the_surface_expands() {
+    let sites: HashSet<(i32, i32)> = (0..20).flat_map(|a| (0..20).map(move |b| (a, b))).collect();
+    let mut s = build(&at(&sites), Periodicity::none());
+    detect_all(&mut s);
+    let interior: Vec<usize> = (0..s.p.len())
+        .filter(|&i| !s.p.is_free_surface(i))
+        .collect();
+    for &i in &interior {
+        let d = spike_divergence(&s, i, true);
+        assert!(d < 0.0, "({:.3}, {:.3}): {d}", s.p.x[i], s.p.y[i]);
+    }
+}
+
+/// The air term keeps a fluid at rest exact: on the same block, p = rho g (H - y), zero
+/// on the top row, has the gradient (0, -g) to round-off at the interior particles
+/// under the top surface (their nearest surface particle is above them, and the air's
+/// static extension is the same linear field).
+#[test]
+fn air_term_keeps_the_hydrostatic_gradient_exact() {
+    let sites: HashSet<(i32, i32)> = (0..20).flat_map(|a| (0..20).map(move |b| (a, b))).collect();
+    let mut s = build(&at(&sites), Periodicity::none());
+    detect_all(&mut s);
+    let (g, top) = (1.0, 19.0 * DX);
+    let n = s.p.len();
+    let f: Vec<f64> = (0..n).map(|i| g * (top - s.p.y[i])).collect();
+    let (mut gx, mut gy) = (vec![0.0; n], vec![0.0; n]);
+    operators::gradient(&f, &s.p.vol, &s.lists, &s.geo, &mut gx, &mut gy);
+    add_air_pressure(
+        &s.p,
+        &s.lists,
+        &s.geo,
+        &f,
+        Some((0.0, -g)),
+        &mut gx,
+        &mut gy,
+    );
+    // Rows under the top surface (a vertical free surface is no state of rest).
+    let under_top = |i: usize| s.p.y[i] > 15.5 * DX && s.p.x[i] > 3.5 * DX && s.p.x[i] < 15.5 * DX;
+    for i in (0..n).filter(|&i| !s.p.is_free_surface(i) && under_top(i)) {
+        // Round-off of sums of ~20 terms of size g.
+        assert!(
+            gx[i].abs() < 1e-9 && (gy[i] + g).abs() < 1e-9,
+            "({:.3}, {:.3}): {} {}",
+            s.p.x[i],
+            s.p.y[i],
+            gx[i],
+            gy[i]
+        );
     }
 }

@@ -339,6 +339,23 @@ fn dam_break_contact_walls_never_pull() {
     assert!(seen > 100, "{seen}");
 }
 
+/// The toe of the dam break at dx = 0.02 (src/scheme/free_surface.rs, `add_air_pressure`):
+/// with the plain corrected gradient the rows beside the surface at the toe had a
+/// pressure spike compress its own particle ((D G)_ii > 0, the incremental projection's
+/// feedback mu < 0 there, growing from 0 to 7 rows) and the run stopped at t = 1.15
+/// ("time step collapsed", |p| ~ 10^3 at the toe). With the air term it passes t = 1.5,
+/// the front past x = 2.7.
+#[test]
+fn dam_break_toe_passes_t_1_5_at_dx_0_02() {
+    let mut c = case(
+        &std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/cases/dam-break.toml"))
+            .unwrap(),
+    );
+    c.resolution.dx = 0.02;
+    let mut sim = Simulation::new(c);
+    run_to(&mut sim, 1.5);
+}
+
 /// Small-amplitude standing wave (a/d = 0.02) in a tank of length L = 2, depth d = 1,
 /// mode k = pi/L: the period of the surface elevation at the left wall is within 2% of
 /// linear theory, omega^2 = g k tanh(k d).

@@ -1,7 +1,7 @@
 //! Free-surface particle tracking (paper section 2.4, eqs. 6-8): colour-function
 //! screening plus the neighbour scan of Marrone et al. (2010).
 
-use crate::neighbours::NeighbourLists;
+use crate::neighbours::{NeighbourLists, Pair};
 use crate::operators::{apply_sym, min_eigenvalue, Geometry};
 use crate::particles::{Kind, Particles};
 use rayon::prelude::*;
@@ -135,4 +135,66 @@ pub fn detect(
         p.colour[i] = c;
         normal[i] = nn;
     }
+}
+
+/// The pressure gradient beside a free surface: the part of the support cut off by the
+/// surface is air, at the ambient pressure plus the static head (section 2.4's p = 0).
+///
+/// The corrected gradient (eq. 3) sums differences p_j - p_i over the neighbours present,
+/// so the cut-off part counts as if it held p_i: it extrapolates particle i's own value
+/// into the air. For a pressure spike at i alone, grad p_i = -b_i (b_i = G_i sum_j grad W
+/// V_j, pointing into the fluid), so the spike pushes particle i into its neighbours, and
+/// the divergence of the corrected gradient has the self term +|b_i|^2 on its diagonal:
+/// where b_i is large (the dam-break toe) (D G)_ii turns positive. The incremental
+/// projection feeds a mode with mu = -(D G)/(-lap) back per step as
+/// z^2 - 2(1 - mu) z + (1 - mu) (mu = 1 with an exact projection), unstable for mu < 0,
+/// whatever dt (issue 8: rows with mu_ii < 0 grew from 0 to 7 at the toe before the run
+/// stopped at t = 1.15 with |p| ~ 10^3 there; `examples/dam_probe` with MU=1).
+///
+/// With the air at its ambient value p_a the gradient is
+///   grad p_i = G_i sum_j (p_j - p_i) grad_i W_ij V_j + (p_i - p_a,i) b_i,
+/// which is G_i [sum_j (p_j - p_a) grad W V] (the air contributes nothing): the self term
+/// cancels. p_a,i = rho g . (x_i - x_s), x_s the nearest free-surface neighbour (p = 0):
+/// the static extension of the surface's pressure, so a fluid at rest is still exact
+/// (a hydrostatic p has p_i = p_a,i here). For the increment dp (`ambient = None`) the
+/// air's static value does not change within the step: p_a = 0. Applied to fluid
+/// particles off the surface that see a free-surface particle; elsewhere the support is
+/// full (or cut by walls, whose dummies fill it) and b_i = 0 up to lattice disorder.
+pub fn add_air_pressure(
+    p: &Particles,
+    lists: &NeighbourLists,
+    geo: &Geometry,
+    f: &[f64],
+    ambient: Option<(f64, f64)>,
+    gx: &mut [f64],
+    gy: &mut [f64],
+) {
+    gx.par_iter_mut()
+        .zip(gy.par_iter_mut())
+        .enumerate()
+        .for_each(|(i, (ox, oy))| {
+            if p.kind[i] != Kind::Fluid || p.is_free_surface(i) {
+                return;
+            }
+            let mut nearest: Option<&Pair> = None;
+            let (mut ax, mut ay) = (0.0, 0.0);
+            for q in lists.of(i) {
+                let j = q.j as usize;
+                let w = q.f * p.vol[j];
+                ax += w * q.dx;
+                ay += w * q.dy;
+                if matches!(p.kind[j], Kind::Fluid | Kind::Outlet)
+                    && p.is_free_surface(j)
+                    && nearest.is_none_or(|n| q.r2() < n.r2())
+                {
+                    nearest = Some(q);
+                }
+            }
+            let Some(q) = nearest else { return };
+            // q.dx = x_s - x_i, so rho g . (x_i - x_s) = -(g . x_is).
+            let pa = ambient.map_or(0.0, |(gx, gy)| -(gx * q.dx + gy * q.dy));
+            let (bx, by) = apply_sym(&geo.g[i], ax, ay);
+            *ox += (f[i] - pa) * bx;
+            *oy += (f[i] - pa) * by;
+        });
 }

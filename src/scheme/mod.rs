@@ -372,6 +372,8 @@ impl Simulation {
 
         // 2. Predictor, eq. (10): implicit viscous step with grad p^n explicit.
         operators::gradient(&p.p, &p.vol, &self.lists, &self.geo, &mut s.gx, &mut s.gy);
+        let g = Some((self.params.gx, self.params.gy));
+        free_surface::add_air_pressure(p, &self.lists, &self.geo, &p.p, g, &mut s.gx, &mut s.gy);
         let (su, sv) = predictor(
             p,
             &self.lists,
@@ -1019,6 +1021,7 @@ fn correct(
     gy: &mut [f64],
 ) {
     operators::gradient(dp, &p.vol, lists, geo, gx, gy);
+    free_surface::add_air_pressure(p, lists, geo, dp, None, gx, gy);
     for i in 0..p.len() {
         match p.kind[i] {
             Kind::Fluid => {
