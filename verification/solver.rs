@@ -304,9 +304,9 @@ fn dam_break_front_meets_a_dry_bed_at_zero_pressure() {
 /// surface never pull. Dam break at dx = 0.04 to t = 1.5 (the front slides along the bed,
 /// and a film is left on the left wall): after every step every such wall has p at or
 /// above its static bound p_s = rho g . (x_b - x_s) (to round-off: the condition sets
-/// p = p_s where the fluid separates). Before the condition these walls fell below it from the
-/// first step (the left wall beside the column top), reached p = -0.25 under the toe at
-/// dx = 0.02, and at dx = 0.04 a particle pulled into the left wall left the domain.
+/// p = p_s where the fluid separates). Without the condition the bed under the toe is
+/// below it by t = 0.17 (p = 0.008 against p_s = 0.044); at dx = 0.02 such walls reached
+/// p = -0.25, and at dx = 0.04 a particle pulled into the left wall left the domain.
 #[test]
 fn dam_break_contact_walls_never_pull() {
     let mut c = case(
