@@ -203,6 +203,82 @@ fn main() {
                 }
                 println!("  rows with mu_ii outside (0, 4/3): {bad}; mu in [{mu_min:.3}, {mu_max:.3}], max at ({:.3},{:.3}) nb {}", at.0, at.1, at.2);
             }
+            if let Ok(bx) = std::env::var("MUBOX") {
+                // Full mu_ii = -(D G e_i)_i / A_ii for rows in the box x0,x1,y0,y1: the
+                // gradient (with the air term) of a unit increment at i and its dummies,
+                // applied to the fluid velocities only, as in the step.
+                let b: Vec<f64> = bx.split(',').map(|v| v.parse().unwrap()).collect();
+                let p = &sim.particles;
+                let geo = &sim.geo;
+                let n = p.len();
+                let mut out = Vec::new();
+                for i in 0..n {
+                    let rowkind = match p.kind[i] {
+                        Kind::Fluid if !p.is_free_surface(i) => "fluid",
+                        Kind::Wall
+                            if sim
+                                .lists
+                                .of(i)
+                                .iter()
+                                .any(|q| p.kind[q.j as usize] == Kind::Fluid) =>
+                        {
+                            "wall"
+                        }
+                        _ => continue,
+                    };
+                    if p.x[i] < b[0] || p.x[i] > b[1] || p.y[i] < b[2] || p.y[i] > b[3] {
+                        continue;
+                    }
+                    let mut f = vec![0.0; n];
+                    for k in 0..n {
+                        if k == i || (p.kind[k] == Kind::WallDummy && p.link[k] as usize == i) {
+                            f[k] = 1.0;
+                        }
+                    }
+                    let (mut gx, mut gy) = (vec![0.0; n], vec![0.0; n]);
+                    isph::operators::gradient(&f, &p.vol, &sim.lists, geo, &mut gx, &mut gy);
+                    isph::scheme::free_surface::add_air_pressure(
+                        p, &sim.lists, geo, &f, None, &mut gx, &mut gy,
+                    );
+                    for k in 0..n {
+                        if p.kind[k] != Kind::Fluid {
+                            gx[k] = 0.0;
+                            gy[k] = 0.0;
+                        }
+                    }
+                    let mut d = 0.0;
+                    let mut a = 0.0;
+                    for q in sim.lists.of(i) {
+                        let k = q.j as usize;
+                        let (wx, wy) = isph::operators::gradient_weight(geo, i, q, &p.vol);
+                        d += (gx[k] - gx[i]) * wx + (gy[k] - gy[i]) * wy;
+                        if f[k] == 0.0 {
+                            a += isph::operators::laplacian_coeff(geo, i, q, &p.vol);
+                        }
+                    }
+                    let mu = -d / (2.0 * geo.lap_l[i] * a);
+                    out.push((mu, rowkind, p.x[i], p.y[i], p.p[i]));
+                }
+                out.sort_by(|a, b| a.0.total_cmp(&b.0));
+                let show = |v: &(f64, &str, f64, f64, f64)| {
+                    format!(
+                        "{} ({:.3},{:.3}) mu {:.2e} p {:.2}",
+                        v.1, v.2, v.3, v.0, v.4
+                    )
+                };
+                if let (Some(lo), Some(hi)) = (out.first(), out.last()) {
+                    let bad = out
+                        .iter()
+                        .filter(|v| !(0.0..=4.0 / 3.0).contains(&v.0))
+                        .count();
+                    println!(
+                        "  box rows {}: outside (0, 4/3) {bad}; lowest {}; highest {}",
+                        out.len(),
+                        show(lo),
+                        show(hi)
+                    );
+                }
+            }
             if std::env::var("WALLS").is_ok() {
                 let p = &sim.particles;
                 let (mut n_all_fs, mut pmax, mut pmin) = (0, f64::MIN, f64::MAX);
