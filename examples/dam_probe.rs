@@ -229,12 +229,17 @@ fn main() {
                     if p.x[i] < b[0] || p.x[i] > b[1] || p.y[i] < b[2] || p.y[i] > b[3] {
                         continue;
                     }
-                    let mut f = vec![0.0; n];
-                    for k in 0..n {
-                        if k == i || (p.kind[k] == Kind::WallDummy && p.link[k] as usize == i) {
-                            f[k] = 1.0;
-                        }
-                    }
+                    let f: Vec<f64> = (0..n)
+                        .map(|k| {
+                            let own =
+                                k == i || (p.kind[k] == Kind::WallDummy && p.link[k] as usize == i);
+                            if own {
+                                1.0
+                            } else {
+                                0.0
+                            }
+                        })
+                        .collect();
                     let (mut gx, mut gy) = (vec![0.0; n], vec![0.0; n]);
                     isph::operators::gradient(&f, &p.vol, &sim.lists, geo, &mut gx, &mut gy);
                     isph::scheme::free_surface::add_air_pressure(
