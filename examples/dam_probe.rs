@@ -2,7 +2,7 @@
 //! the fastest particle and its kind of neighbours, free-surface count, lowest fluid y,
 //! fluid volume.
 //!
-//!     cargo run --release --example dam_probe -- DX T_END [CFL]
+//!     cargo run --release --example dam_probe -- DX T_END [CFL]   (CASE=path: another case)
 
 use isph::config::parse_case;
 use isph::particles::Kind;
@@ -12,9 +12,11 @@ fn main() {
     let a: Vec<String> = std::env::args().skip(1).collect();
     let dx: f64 = a.first().map_or(0.02, |s| s.parse().unwrap());
     let t_end: f64 = a.get(1).map_or(3.0, |s| s.parse().unwrap());
-    let text =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/cases/dam-break.toml"))
-            .unwrap();
+    // CASE=path runs another dam-break case file (e.g. the validation one).
+    let path = std::env::var("CASE").unwrap_or_else(|_| {
+        concat!(env!("CARGO_MANIFEST_DIR"), "/cases/dam-break.toml").to_string()
+    });
+    let text = std::fs::read_to_string(&path).unwrap();
     let mut case = parse_case(&text, "dam.toml").unwrap();
     case.resolution.dx = dx;
     case.time.t_end = t_end;
