@@ -2,7 +2,7 @@
 //! the fastest particle and its kind of neighbours, free-surface count, lowest fluid y,
 //! fluid volume.
 //!
-//!     cargo run --release --example dam_probe -- DX T_END [CFL]
+//!     cargo run --release --example dam_probe -- DX T_END [CFL]   (CASE=path: another case)
 
 use isph::config::parse_case;
 use isph::particles::Kind;
@@ -12,9 +12,11 @@ fn main() {
     let a: Vec<String> = std::env::args().skip(1).collect();
     let dx: f64 = a.first().map_or(0.02, |s| s.parse().unwrap());
     let t_end: f64 = a.get(1).map_or(3.0, |s| s.parse().unwrap());
-    let text =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/cases/dam-break.toml"))
-            .unwrap();
+    // CASE=path runs another dam-break case file (e.g. the validation one).
+    let path = std::env::var("CASE").unwrap_or_else(|_| {
+        concat!(env!("CARGO_MANIFEST_DIR"), "/cases/dam-break.toml").to_string()
+    });
+    let text = std::fs::read_to_string(&path).unwrap();
     let mut case = parse_case(&text, "dam.toml").unwrap();
     case.resolution.dx = dx;
     case.time.t_end = t_end;
@@ -92,13 +94,25 @@ fn main() {
                     .collect();
                 let nfs = kinds.iter().filter(|s| s.ends_with('*')).count();
                 let nwall = kinds.iter().filter(|s| s.starts_with("Wall")).count();
+                // Interior rows whose M_i has a small eigenvalue (Marrone et al. 2010:
+                // lambda <= 0.2 is at the free surface for certain).
+                let low: Vec<usize> = (0..p.len())
+                    .filter(|&i| {
+                        p.kind[i] == Kind::Fluid
+                            && !p.is_free_surface(i)
+                            && isph::operators::min_eigenvalue(&sim.geo.m[i]) <= 0.2
+                    })
+                    .collect();
                 println!(
-                    "  max div {:.3e} at ({:.3},{:.3}) p {:.3} nb {} fs-nb {nfs} wall-nb {nwall}",
+                    "  max div {:.3e} at ({:.3},{:.3}) p {:.3} nb {} fs-nb {nfs} wall-nb {nwall} lambda_min {:.3}; interior rows with lambda <= 0.2: {} (|p| max {:.3})",
                     d[k],
                     p.x[k],
                     p.y[k],
                     p.p[k],
-                    kinds.len()
+                    kinds.len(),
+                    isph::operators::min_eigenvalue(&sim.geo.m[k]),
+                    low.len(),
+                    low.iter().map(|&i| p.p[i].abs()).fold(0.0, f64::max)
                 );
             }
             if std::env::var("NEG").is_ok() {
@@ -133,6 +147,144 @@ fn main() {
                     }
                 }
                 println!("  rows with negative Laplacian weights: {rows}, worst neg/pos {worst:.3} at ({:.3},{:.3}) nb {}", worst_at.0, worst_at.1, worst_at.2);
+            }
+            if std::env::var("MU").is_ok() {
+                // Diagonal of the projection's feedback: for a pressure increment at one
+                // interior particle i, mu_ii = -(D G)_ii / A_ii with A = -lap the PPE
+                // matrix and D G the divergence of the corrected gradient that corrects
+                // the fluid velocities. The incremental projection is stable for a mode
+                // with 0 < mu < 4/3 (its per-step map z^2 - 2(1-mu) z + (1-mu)).
+                let p = &sim.particles;
+                let geo = &sim.geo;
+                let (mut bad, mut mu_max, mut mu_min, mut at) =
+                    (0, f64::MIN, f64::MAX, (0.0, 0.0, 0usize));
+                for i in 0..p.len() {
+                    if p.kind[i] != Kind::Fluid || p.is_free_surface(i) {
+                        continue;
+                    }
+                    let (mut sx, mut sy, mut a) = (0.0, 0.0, 0.0);
+                    for q in sim.lists.of(i) {
+                        let w = q.f * p.vol[q.j as usize];
+                        sx += w * q.dx;
+                        sy += w * q.dy;
+                        a += isph::operators::laplacian_coeff(geo, i, q, &p.vol);
+                    }
+                    let a = 2.0 * geo.lap_l[i] * a;
+                    // The air term (free_surface::add_air_pressure) cancels the self term
+                    // of a particle that sees the free surface.
+                    let sees_surface = sim.lists.of(i).iter().any(|q| {
+                        let j = q.j as usize;
+                        p.kind[j] == Kind::Fluid && p.is_free_surface(j)
+                    });
+                    let (gix, giy) = if sees_surface && std::env::var("MU_PLAIN").is_err() {
+                        (0.0, 0.0)
+                    } else {
+                        isph::operators::apply_sym(&geo.g[i], -sx, -sy)
+                    };
+                    let mut dg = 0.0;
+                    for q in sim.lists.of(i) {
+                        let k = q.j as usize;
+                        let (gkx, gky) = if p.kind[k] == Kind::Fluid {
+                            let w = -q.f * p.vol[i];
+                            isph::operators::apply_sym(&geo.g[k], w * q.dx, w * q.dy)
+                        } else {
+                            (0.0, 0.0)
+                        };
+                        let (wx, wy) = isph::operators::gradient_weight(geo, i, q, &p.vol);
+                        dg += (gkx - gix) * wx + (gky - giy) * wy;
+                    }
+                    let mu = -dg / a;
+                    if !(0.0..=4.0 / 3.0).contains(&mu) {
+                        bad += 1;
+                    }
+                    if mu > mu_max {
+                        mu_max = mu;
+                        at = (p.x[i], p.y[i], sim.lists.of(i).len());
+                    }
+                    mu_min = mu_min.min(mu);
+                }
+                println!("  rows with mu_ii outside (0, 4/3): {bad}; mu in [{mu_min:.3}, {mu_max:.3}], max at ({:.3},{:.3}) nb {}", at.0, at.1, at.2);
+            }
+            if let Ok(bx) = std::env::var("MUBOX") {
+                // Full mu_ii = -(D G e_i)_i / A_ii for rows in the box x0,x1,y0,y1: the
+                // gradient (with the air term) of a unit increment at i and its dummies,
+                // applied to the fluid velocities only, as in the step.
+                let b: Vec<f64> = bx.split(',').map(|v| v.parse().unwrap()).collect();
+                let p = &sim.particles;
+                let geo = &sim.geo;
+                let n = p.len();
+                let mut out = Vec::new();
+                for i in 0..n {
+                    let rowkind = match p.kind[i] {
+                        Kind::Fluid if !p.is_free_surface(i) => "fluid",
+                        Kind::Wall
+                            if sim
+                                .lists
+                                .of(i)
+                                .iter()
+                                .any(|q| p.kind[q.j as usize] == Kind::Fluid) =>
+                        {
+                            "wall"
+                        }
+                        _ => continue,
+                    };
+                    if p.x[i] < b[0] || p.x[i] > b[1] || p.y[i] < b[2] || p.y[i] > b[3] {
+                        continue;
+                    }
+                    let f: Vec<f64> = (0..n)
+                        .map(|k| {
+                            let own =
+                                k == i || (p.kind[k] == Kind::WallDummy && p.link[k] as usize == i);
+                            if own {
+                                1.0
+                            } else {
+                                0.0
+                            }
+                        })
+                        .collect();
+                    let (mut gx, mut gy) = (vec![0.0; n], vec![0.0; n]);
+                    isph::operators::gradient(&f, &p.vol, &sim.lists, geo, &mut gx, &mut gy);
+                    isph::scheme::free_surface::add_air_pressure(
+                        p, &sim.lists, geo, &f, None, &mut gx, &mut gy,
+                    );
+                    for k in 0..n {
+                        if p.kind[k] != Kind::Fluid {
+                            gx[k] = 0.0;
+                            gy[k] = 0.0;
+                        }
+                    }
+                    let mut d = 0.0;
+                    let mut a = 0.0;
+                    for q in sim.lists.of(i) {
+                        let k = q.j as usize;
+                        let (wx, wy) = isph::operators::gradient_weight(geo, i, q, &p.vol);
+                        d += (gx[k] - gx[i]) * wx + (gy[k] - gy[i]) * wy;
+                        if f[k] == 0.0 {
+                            a += isph::operators::laplacian_coeff(geo, i, q, &p.vol);
+                        }
+                    }
+                    let mu = -d / (2.0 * geo.lap_l[i] * a);
+                    out.push((mu, rowkind, p.x[i], p.y[i], p.p[i]));
+                }
+                out.sort_by(|a, b| a.0.total_cmp(&b.0));
+                let show = |v: &(f64, &str, f64, f64, f64)| {
+                    format!(
+                        "{} ({:.3},{:.3}) mu {:.2e} p {:.2}",
+                        v.1, v.2, v.3, v.0, v.4
+                    )
+                };
+                if let (Some(lo), Some(hi)) = (out.first(), out.last()) {
+                    let bad = out
+                        .iter()
+                        .filter(|v| !(0.0..=4.0 / 3.0).contains(&v.0))
+                        .count();
+                    println!(
+                        "  box rows {}: outside (0, 4/3) {bad}; lowest {}; highest {}",
+                        out.len(),
+                        show(lo),
+                        show(hi)
+                    );
+                }
             }
             if std::env::var("WALLS").is_ok() {
                 let p = &sim.particles;

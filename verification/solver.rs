@@ -300,6 +300,62 @@ fn dam_break_front_meets_a_dry_bed_at_zero_pressure() {
     }
 }
 
+/// Contact line (src/scheme/contact.rs): walls whose fluid neighbours are all at the free
+/// surface never pull. Dam break at dx = 0.04 to t = 1.5 (the front slides along the bed,
+/// and a film is left on the left wall): after every step every such wall has p at or
+/// above its static bound p_s = rho g . (x_b - x_s) (to round-off: the condition sets
+/// p = p_s where the fluid separates). Without the condition the bed under the toe is
+/// below it by t = 0.17 (p = 0.008 against p_s = 0.044); at dx = 0.02 such walls reached
+/// p = -0.25, and at dx = 0.04 a particle pulled into the left wall left the domain.
+#[test]
+fn dam_break_contact_walls_never_pull() {
+    let mut c = case(
+        &std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/cases/dam-break.toml"))
+            .unwrap(),
+    );
+    c.resolution.dx = 0.04;
+    let mut sim = Simulation::new(c);
+    let g = (sim.params.gx, sim.params.gy);
+    let mut seen = 0;
+    while sim.t < 1.5 {
+        sim.advance()
+            .unwrap_or_else(|e| panic!("step {} t {}: {e}", sim.step, sim.t));
+        let walls = isph::scheme::contact::contact_walls(&sim.particles, &sim.lists, g);
+        seen += walls.len();
+        for &(i, ps) in &walls {
+            let p = &sim.particles;
+            // p^n + (p_s - p^n) rounds: 1e-12 of the pressure scale rho g H = 2.
+            assert!(
+                p.p[i] >= ps - 1e-12,
+                "t {}: contact wall at ({:.3}, {:.3}) has p = {} below p_s = {ps}",
+                sim.t,
+                p.x[i],
+                p.y[i],
+                p.p[i]
+            );
+        }
+    }
+    // The check is not empty: contact walls exist along the way.
+    assert!(seen > 100, "{seen}");
+}
+
+/// The toe of the dam break at dx = 0.02 (src/scheme/free_surface.rs, `add_air_pressure`):
+/// with the plain corrected gradient the rows beside the surface at the toe had a
+/// pressure spike compress its own particle ((D G)_ii > 0, the incremental projection's
+/// feedback mu < 0 there, growing from 0 to 7 rows) and the run stopped at t = 1.15
+/// ("time step collapsed", |p| ~ 10^3 at the toe). With the air term it passes t = 1.5,
+/// the front past x = 2.7.
+#[test]
+fn dam_break_toe_passes_t_1_5_at_dx_0_02() {
+    let mut c = case(
+        &std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/cases/dam-break.toml"))
+            .unwrap(),
+    );
+    c.resolution.dx = 0.02;
+    let mut sim = Simulation::new(c);
+    run_to(&mut sim, 1.5);
+}
+
 /// Small-amplitude standing wave (a/d = 0.02) in a tank of length L = 2, depth d = 1,
 /// mode k = pi/L: the period of the surface elevation at the left wall is within 2% of
 /// linear theory, omega^2 = g k tanh(k d).

@@ -111,6 +111,9 @@ impl Backend for CpuBackend {
         w.resize(s.particles.len());
         let p = &mut *s.particles;
         operators::gradient(&p.p, &p.vol, s.lists, s.geo, &mut w.gx, &mut w.gy);
+        // The support cut by the free surface counts the air at its ambient pressure.
+        let g = Some((ctx.params.gx, ctx.params.gy));
+        free_surface::add_air_pressure(p, s.lists, s.geo, &p.p, g, &mut w.gx, &mut w.gy);
         let vecs = PredictorVectors {
             gpx: &w.gx,
             gpy: &w.gy,

@@ -11,6 +11,7 @@ pub mod assemble;
 pub mod backend;
 pub mod boundary;
 pub mod compatibility;
+pub mod contact;
 pub mod cpu;
 pub mod free_surface;
 pub mod open_boundary;

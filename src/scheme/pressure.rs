@@ -3,9 +3,9 @@
 
 use super::assemble::{assemble_into, Assembly};
 use super::backend::StepContext;
-use super::compatibility;
 use super::solve::{solve, LinearSolve, PreconditionerSlot, Solve, System};
 use super::StepError;
+use super::{compatibility, contact, free_surface};
 use crate::linalg::{BicgstabWorkspace, CsrMatrix, SolveStats};
 use crate::neighbours::NeighbourLists;
 use crate::operators::{self, Geometry, RhieChow};
@@ -33,6 +33,8 @@ pub struct PressureWork {
     pub pc: PreconditionerSlot,
     /// Scratch of the pinned-row closure (`compatibility`).
     pub closure: [Vec<f64>; 2],
+    /// Contact walls and their bounds, and which are held (`contact`).
+    pub contact: (Vec<(usize, f64)>, Vec<bool>),
 }
 
 /// Assemble -lap dp with the Schwaiger Laplacian; each dummy's coefficient goes into its
@@ -188,13 +190,8 @@ pub fn pressure_increment(
         &mut work.matrix,
         &mut work.assembly,
     );
-    let PressureMatrix {
-        a,
-        active,
-        pin,
-        has_dirichlet,
-    } = &work.matrix;
-    let (pin, has_dirichlet) = (*pin, *has_dirichlet);
+    let (pin, has_dirichlet) = (work.matrix.pin, work.matrix.has_dirichlet);
+    let active = &work.matrix.active;
     rhs.par_iter_mut().enumerate().for_each(|(i, r)| {
         *r = if active[i] && i != pin {
             -div[i] / dt
@@ -215,18 +212,37 @@ pub fn pressure_increment(
         }
     }
     dp.fill(0.0);
-    let pc = work
-        .pc
-        .rebuild(a, ctx.case.solver.preconditioner, System::Pressure)?;
+    let pk = ctx.case.solver.preconditioner;
     let opts = ctx.solver_options();
+    let pc = work.pc.rebuild(&work.matrix.a, pk, System::Pressure)?;
     let ls = LinearSolve {
-        a,
+        a: &work.matrix.a,
         pc,
         opts: &opts,
         which: Solve::Pressure,
     };
     let mut st = solve(&ls, rhs, dp, ws)?;
-    if !has_dirichlet && pin != usize::MAX {
+    if has_dirichlet {
+        // Contact walls push but never pull (`contact`): active-set passes.
+        let (walls, fixed) = &mut work.contact;
+        contact::contact_walls_into(p, lists, (ctx.params.gx, ctx.params.gy), walls);
+        if !walls.is_empty() {
+            let slot = &mut work.pc;
+            let resolve = |a: &CsrMatrix, b: &[f64], x: &mut [f64]| {
+                let pc = slot.rebuild(a, pk, System::Pressure)?;
+                let ls = LinearSolve {
+                    a,
+                    pc,
+                    opts: &opts,
+                    which: Solve::Pressure,
+                };
+                Ok::<_, StepError>(solve(&ls, b, x, ws)?.iterations)
+            };
+            let a = &mut work.matrix.a;
+            let (_, it) = contact::unilateral_walls(a, rhs, dp, &p.p, walls, fixed, resolve)?;
+            st.iterations += it;
+        }
+    } else if pin != usize::MAX {
         // The pinned row's own equation, closed with a uniform source (`compatibility`).
         let sys = compatibility::Pinned {
             p: &*p,
@@ -245,6 +261,7 @@ pub fn pressure_increment(
         st.iterations += st2.iterations;
     }
     // Dummies share their boundary particle's increment; inactive walls stay.
+    let active = &work.matrix.active;
     for i in 0..n {
         if p.kind[i].is_dummy() {
             dp[i] = dp[p.link[i] as usize];
@@ -277,6 +294,7 @@ pub fn correct(
 ) {
     let Near { lists, geo } = near;
     operators::gradient(dp, &p.vol, lists, geo, gx, gy);
+    free_surface::add_air_pressure(p, lists, geo, dp, None, gx, gy);
     for i in 0..p.len() {
         match p.kind[i] {
             Kind::Fluid => {
