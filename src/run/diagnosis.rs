@@ -2,6 +2,7 @@
 //! points at and what to try ([`diagnose`]), as `summary.json` records it ([`Failure`]).
 
 use crate::particles::{Kind, Particles};
+use crate::scheme::time_step::Criterion;
 use crate::scheme::{Simulation, StepError};
 use serde::{Deserialize, Serialize};
 
@@ -62,6 +63,13 @@ fn hint_cfl(error: &StepError) -> &'static str {
         }
         StepError::Escaped { .. } => {
             "check that walls enclose the fluid (domain sides) and try a smaller time.cfl"
+        }
+        StepError::TimeStepCollapsed {
+            bound: Criterion::Shifting,
+            ..
+        } => {
+            "two particles nearly coincide (fluid driven into a wall or into other fluid): \
+             a smaller time.cfl does not help here"
         }
         StepError::TimeStepCollapsed { .. } => {
             "the flow is blowing up: try a smaller time.cfl or a finer resolution.dx"

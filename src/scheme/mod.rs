@@ -123,8 +123,13 @@ pub enum StepError {
         y: f64,
         wall: String,
     },
-    /// The CFL/force time step fell below DT_COLLAPSE of the first step's.
-    TimeStepCollapsed { dt: f64, initial: f64 },
+    /// The time step fell below DT_COLLAPSE of the first step's; `bound` is the
+    /// criterion that set it.
+    TimeStepCollapsed {
+        dt: f64,
+        initial: f64,
+        bound: time_step::Criterion,
+    },
 }
 
 /// A time step this much smaller than the first one means the run is blowing up.
@@ -148,9 +153,10 @@ impl std::fmt::Display for StepError {
                 f,
                 "fluid particle {particle} left the domain through the {wall} at ({x:.6}, {y:.6})"
             ),
-            StepError::TimeStepCollapsed { dt, initial } => write!(
+            StepError::TimeStepCollapsed { dt, initial, bound } => write!(
                 f,
-                "time step collapsed to {dt:.3e} (first step {initial:.3e}): velocities are blowing up"
+                "time step collapsed to {dt:.3e} (first step {initial:.3e}), set by {}",
+                bound.describe()
             ),
         }
     }
@@ -299,8 +305,14 @@ impl Simulation {
     /// or the fixed dt of the case. The shifting condition's cell search uses the step's
     /// grid as scratch: the step rebuilds it at x* before reading it.
     pub fn time_step(&mut self) -> f64 {
+        self.time_step_and_bound().0
+    }
+
+    /// The time step and the criterion that set it.
+    pub fn time_step_and_bound(&mut self) -> (f64, time_step::Criterion) {
+        use time_step::Criterion;
         if let Some(dt) = self.case.time.dt {
-            return dt;
+            return (dt, Criterion::Fixed);
         }
         let p = &self.particles;
         let umax = (0..p.len())
@@ -308,32 +320,36 @@ impl Simulation {
             .map(|i| (p.u[i] * p.u[i] + p.v[i] * p.v[i]).sqrt())
             .fold(0.0, f64::max)
             .max(self.params.u_ref);
-        let mut dt = self.case.time.cfl * self.params.h / umax;
+        let mut best = (
+            self.case.time.cfl * self.params.h / umax,
+            Criterion::Cfl { speed: umax },
+        );
         let g = (self.params.gx.powi(2) + self.params.gy.powi(2)).sqrt();
         if g > 0.0 {
-            dt = dt.min(self.case.time.force_number * (self.params.h / g).sqrt());
+            let force = self.case.time.force_number * (self.params.h / g).sqrt();
+            if force < best.0 {
+                best = (force, Criterion::BodyForce);
+            }
         }
         if self.case.shifting.enabled {
             let (sh, u_ref) = (&self.case.shifting, self.params.u_ref);
-            dt = dt.min(time_step::shifting_limit(
-                p,
-                &self.period,
-                sh,
-                u_ref,
-                &mut self.grid,
-            ));
+            let shift = time_step::shifting_limit(p, &self.period, sh, u_ref, &mut self.grid);
+            if shift < best.0 {
+                best = (shift, Criterion::Shifting);
+            }
         }
-        dt
+        best
     }
 
     /// The time step, or the error that stops a run whose step collapsed.
     fn checked_time_step(&mut self) -> Result<f64, StepError> {
-        let dt = self.time_step();
+        let (dt, bound) = self.time_step_and_bound();
         // Written so that a NaN dt also stops the run.
         if dt.is_nan() || dt < DT_COLLAPSE * self.initial_dt {
             return Err(StepError::TimeStepCollapsed {
                 dt,
                 initial: self.initial_dt,
+                bound,
             });
         }
         Ok(dt)

@@ -5,6 +5,37 @@ use crate::neighbours::{max_support, CellGrid};
 use crate::particles::{Kind, Particles, Periodicity};
 use rayon::prelude::*;
 
+/// Which time-step criterion set the step (`config::schema::Time`), for the diagnosis
+/// of a collapsing step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Criterion {
+    /// `time.dt` of the case.
+    Fixed,
+    /// The CFL condition dt = cfl h / max |u|, at this largest fluid speed.
+    Cfl { speed: f64 },
+    /// The body-force condition dt = force_number sqrt(h / |g|).
+    BodyForce,
+    /// The stability limit of the explicit shift ([`shifting_limit`]).
+    Shifting,
+}
+
+impl Criterion {
+    /// What set the step, and what that means, in words.
+    pub fn describe(&self) -> String {
+        match self {
+            Criterion::Fixed => "time.dt".into(),
+            Criterion::Cfl { speed } => {
+                format!("the CFL condition at a fluid speed of {speed:.3e}: velocities are blowing up")
+            }
+            Criterion::BodyForce => "the body-force condition".into(),
+            Criterion::Shifting => {
+                "the shifting stability limit: two particles (or a particle and a wall) nearly coincide"
+                    .into()
+            }
+        }
+    }
+}
+
 /// Stability limit of the explicit shift (section 2.9, eqs. 32-34).
 ///
 /// The shift dr_i = -a R_i, a = C U dt, is one explicit gradient step on the pair
@@ -91,5 +122,39 @@ mod tests {
         };
         let dt = shifting_limit(&p, &period, &sh, 1.0, &mut CellGrid::default());
         assert!((dt - r / (2.0 * 0.05)).abs() < 1e-12 * dt, "dt {dt}");
+    }
+
+    /// The collapse diagnosis names the criterion that set the step: a fluid particle
+    /// moved almost onto its neighbour makes the shifting limit bind (a CFL hint would
+    /// mislead there), a fast particle the CFL condition at its speed.
+    #[test]
+    fn the_binding_criterion_is_named() {
+        use crate::config::parse_case;
+        use crate::scheme::Simulation;
+        let tank = crate::testing::Tank {
+            name: "criterion",
+            width: 0.5,
+            height: 0.75,
+            depth: 0.5,
+            dx: 0.05,
+            t_end: 1.0,
+            max_steps: None,
+        };
+        let case = parse_case(&tank.toml(), "criterion.toml").unwrap();
+        let mut sim = Simulation::new(case);
+        let (dt, bound) = sim.time_step_and_bound();
+        assert!(dt > 0.0 && matches!(bound, Criterion::Cfl { .. } | Criterion::BodyForce));
+        let p = &mut sim.particles;
+        let fluid: Vec<usize> = (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid).collect();
+        let (a, b) = (fluid[fluid.len() / 2], fluid[fluid.len() / 2 + 1]);
+        // b to 1% of a spacing from a: r^3 falls by 10^6.
+        let (xb, yb) = (p.x[b], p.y[b]);
+        p.x[b] = p.x[a] + 0.01 * 0.05;
+        p.y[b] = p.y[a];
+        assert_eq!(sim.time_step_and_bound().1, Criterion::Shifting);
+        let p = &mut sim.particles;
+        (p.x[b], p.y[b]) = (xb, yb);
+        p.u[a] = 1e3;
+        assert_eq!(sim.time_step_and_bound().1, Criterion::Cfl { speed: 1e3 });
     }
 }
