@@ -220,6 +220,21 @@ pub fn default_h_over_dx() -> f64 {
     1.3
 }
 
+/// The time step: the smallest of the CFL and body-force conditions (`cfl`,
+/// `force_number`) and, with shifting on, the shifting limit; or a fixed `dt`.
+///
+/// With `[shifting]` on, the third condition: the shift of section 2.9 is an explicit
+/// step of size C U dt on the pair repulsion r_avg^2/r, stable while
+/// dt <= r^3 V_i / (m C U r_avg^2 V_j) over every pair (m = 2 for two fluid
+/// particles, 1 against a wall particle; C_fs at the free surface). Derived in
+/// `scheme::time_step::shifting_limit`; it binds only where the flow squeezes
+/// particles together (Taylor-Green at dx = 0.02: down to dt 0.0022 near t = 0.17,
+/// against the CFL step 0.0065).
+/// The viscous term is implicit (eq. 10) and sets no limit. The pressure gradient of
+/// the predictor is explicit, but its feedback through the incremental projection
+/// multiplies a pressure error by a factor per step that does not depend on dt
+/// (it depends on how far the pressure Laplacian is from div(grad) of the corrected
+/// operators), so no dt condition can hold it; none is imposed.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Time {
@@ -232,18 +247,6 @@ pub struct Time {
     /// Body-force number: dt <= force_number * sqrt(h / |g|) (Monaghan 1992 force condition).
     #[serde(default = "default_force_number")]
     pub force_number: f64,
-    /// With `[shifting]` on, a third condition: the shift of section 2.9 is an explicit
-    /// step of size C U dt on the pair repulsion r_avg^2/r, stable while
-    /// dt <= r^3 V_i / (m C U r_avg^2 V_j) over every pair (m = 2 for two fluid
-    /// particles, 1 against a wall particle; C_fs at the free surface). Derived in
-    /// `scheme::time_step::shifting_limit`; it binds only where the flow squeezes
-    /// particles together (Taylor-Green at dx = 0.02: down to dt 0.0022 near t = 0.17,
-    /// against the CFL step 0.0065).
-    /// The viscous term is implicit (eq. 10) and sets no limit. The pressure gradient of
-    /// the predictor is explicit, but its feedback through the incremental projection
-    /// multiplies a pressure error by a factor per step that does not depend on dt
-    /// (it depends on how far the pressure Laplacian is from div(grad) of the corrected
-    /// operators), so no dt condition can hold it; none is imposed.
     /// Fixed time step; overrides the CFL, force and shifting conditions when set.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dt: Option<f64>,
