@@ -373,12 +373,28 @@ pub enum Preconditioner {
     Jacobi,
 }
 
+/// How the step's linear systems are solved (`[solver] method`).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// BiCGStab with `preconditioner`, to `tolerance` (the default).
+    #[default]
+    Iterative,
+    /// faer's sparse LU of each system every step (src/linalg/direct.rs): exact to
+    /// round-off, for small cases and as a reference. Its cost and memory grow faster
+    /// than N (fill-in), and it allocates per step; `preconditioner` is not used.
+    Direct,
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct Solver {
-    /// Relative residual |b - A x| / |b| at which BiCGStab stops.
+    /// Relative residual |b - A x| / |b| at which BiCGStab stops (for `direct` too: the
+    /// residual of the LU solve is checked against it).
     pub tolerance: f64,
     pub max_iterations: usize,
+    /// `iterative` (BiCGStab, the default) or `direct` ([`Method`]).
+    pub method: Method,
     /// Preconditioner of BiCGStab for the pressure equation (and the viscous one, except
     /// that `amg` uses ILU(0) there).
     pub preconditioner: Preconditioner,
@@ -427,6 +443,7 @@ impl Default for Solver {
         Solver {
             tolerance: 1e-8,
             max_iterations: 2000,
+            method: Method::Iterative,
             preconditioner: Preconditioner::Amg,
             backend: BackendChoice::Cpu,
         }

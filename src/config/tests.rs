@@ -165,6 +165,7 @@ fn resolved_toml_round_trips() {
         "force_number",
         "max_steps",
         "tolerance",
+        "method",
         "preconditioner",
         "coefficient",
         "free_surface_factor",
@@ -493,6 +494,12 @@ fn each_check_names_its_key() {
             "t_end = 1.0\n",
             "t_end = 1.0\n[solver]\nbackend = \"cuda\"\n",
             "solver.backend",
+            Some(21),
+        ),
+        (
+            "t_end = 1.0\n",
+            "t_end = 1.0\n[solver]\nmethod = \"lu\"\n",
+            "solver.method",
             Some(21),
         ),
         (

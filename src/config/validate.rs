@@ -12,7 +12,7 @@ use serde::de::DeserializeOwned;
 use toml::de::{DeTable, DeValue};
 
 use super::{
-    BackendChoice, Case, CaseError, InitialPressure, InitialVelocity, Preconditioner, Side,
+    BackendChoice, Case, CaseError, InitialPressure, InitialVelocity, Method, Preconditioner, Side,
     SurfaceWave,
 };
 
@@ -456,6 +456,7 @@ fn enum_variants(key: &str) -> Option<Vec<String>> {
         "physics.initial_velocity" => Some(variants::<InitialVelocity>()),
         "physics.initial_pressure" => Some(variants::<InitialPressure>()),
         "solver.preconditioner" => Some(variants::<Preconditioner>()),
+        "solver.method" => Some(variants::<Method>()),
         "solver.backend" => Some(variants::<BackendChoice>()),
         _ => None,
     }

@@ -12,17 +12,20 @@
 //! - [`CsrMatrix`]: compressed sparse row matrix with parallel SpMV;
 //! - [`Preconditioner`] with [`Identity`], [`Jacobi`], [`Ilu0`] and [`Amg`]
 //!   (aggregation algebraic multigrid, for the pressure Poisson equation);
+//! - [`DirectLu`]: faer's sparse LU, the exact reference and `method = "direct"`;
 //! - [`bicgstab`]: right-preconditioned BiCGStab with a reusable
 //!   [`BicgstabWorkspace`].
 
 mod amg;
 mod bicgstab;
 mod csr;
+mod direct;
 mod ilu0;
 
 pub use amg::{Amg, AmgInfo, AmgOptions, AmgProlongation};
 pub use bicgstab::{bicgstab, BicgstabWorkspace, SolveStats, SolverOptions};
 pub use csr::CsrMatrix;
+pub use direct::DirectLu;
 pub use ilu0::Ilu0;
 
 use rayon::prelude::*;
@@ -42,6 +45,8 @@ pub enum LinalgError {
     /// A pivot of the incomplete factorisation is zero (or numerically zero,
     /// or the diagonal entry is missing from the sparsity pattern) in `row`.
     ZeroPivot { row: usize },
+    /// The sparse LU of a direct solve found the matrix singular.
+    Singular { message: String },
 }
 
 impl std::fmt::Display for LinalgError {
@@ -49,6 +54,9 @@ impl std::fmt::Display for LinalgError {
         match self {
             LinalgError::ZeroPivot { row } => {
                 write!(f, "zero pivot in incomplete LU factorisation at row {row}")
+            }
+            LinalgError::Singular { message } => {
+                write!(f, "the sparse LU found the matrix singular ({message})")
             }
         }
     }

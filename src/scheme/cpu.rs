@@ -7,7 +7,7 @@ use super::positions::{self, StartOfStep};
 use super::predictor::{self, PredictorVectors, ViscousWork};
 use super::pressure::{self, Near, PressureVectors, PressureWork};
 use super::shifting::{self, GhostSet, Ghosts};
-use super::solve::{SolverState, System};
+use super::solve::{Choice, SolverState, System};
 use super::{absorption, boundary, free_surface, StepError};
 use crate::diagnostics::wall_distance;
 use crate::linalg::{BicgstabWorkspace, SolveStats};
@@ -267,7 +267,7 @@ impl Backend for CpuBackend {
         state: &SolverState,
         ctx: &StepContext<'_>,
     ) -> Result<(), StepError> {
-        let pk = ctx.case.solver.preconditioner;
+        let pk = Choice::from(&ctx.case.solver);
         let w = &mut self.work;
         w.viscous.pc.restore(&state.viscous, pk, System::Viscous)?;
         w.pressure.pc.restore(&state.pressure, pk, System::Pressure)

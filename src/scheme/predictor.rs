@@ -3,7 +3,7 @@
 use super::assemble::{assemble_into, Assembly};
 use super::backend::StepContext;
 use super::boundary;
-use super::solve::{solve, LinearSolve, PreconditionerSlot, Solve, System};
+use super::solve::{solve, Choice, LinearSolve, PreconditionerSlot, Solve, System};
 use super::StepError;
 use crate::linalg::{BicgstabWorkspace, CsrMatrix, Preconditioner, SolveStats};
 use crate::neighbours::NeighbourLists;
@@ -131,7 +131,7 @@ pub fn predictor(
         );
         Ok::<_, StepError>([su?, sv?])
     };
-    let pk = ctx.case.solver.preconditioner;
+    let pk = Choice::from(&ctx.case.solver);
     let first_try = both(work.pc.prepare(a, pk, System::Viscous)?);
     let stats = match first_try {
         // A kept preconditioner that no longer serves is rebuilt, never a failure.

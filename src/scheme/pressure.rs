@@ -3,7 +3,7 @@
 
 use super::assemble::{assemble_into, Assembly};
 use super::backend::StepContext;
-use super::solve::{solve, LinearSolve, PreconditionerSlot, Solve, System};
+use super::solve::{solve, Choice, LinearSolve, PreconditionerSlot, Solve, System};
 use super::StepError;
 use super::{compatibility, contact, free_surface};
 use crate::linalg::{BicgstabWorkspace, CsrMatrix, Preconditioner, SolveStats, SolverOptions};
@@ -231,7 +231,7 @@ pub fn pressure_increment(
     dp.par_iter_mut().enumerate().for_each(|(i, d)| {
         *d = if active[i] && i != pin { p.dp[i] } else { 0.0 };
     });
-    let pk = ctx.case.solver.preconditioner;
+    let pk = Choice::from(&ctx.case.solver);
     let opts = ctx.solver_options();
     let a = &work.matrix.a;
     let first_try = solve(
@@ -394,5 +394,47 @@ mod tests {
             it_warm < it_cold,
             "warm {it_warm} cold {it_cold} iterations"
         );
+    }
+
+    /// Checks: the step's pressure increment from BiCGStab + AMG agrees with faer's exact
+    /// sparse LU (`[solver] method = "direct"`) on the same state, step after step of a
+    /// collapsing column (free surface, walls, the active-set passes), and the direct
+    /// solve's residual is round-off. Bound: the iterative increment's error is at most
+    /// cond(A) x tol x |dp|, and the condition number of a discrete Laplacian grows as
+    /// (L / dx)^2 = 900 here (L = 1.5, the tank). Measured: 125 tol at most (a smooth
+    /// error mode); a solve stopped 10 times early, or another system, fails it.
+    #[test]
+    fn the_iterative_increment_agrees_with_the_direct_solve() {
+        let case = parse_case(&crate::testing::collapsing_column(0.05), "column.toml").unwrap();
+        let tol = case.solver.tolerance;
+        let mut direct_case = case.clone();
+        direct_case.solver.method = crate::config::Method::Direct;
+        let mut iterative = Simulation::new(case);
+        let mut direct = Simulation::new(direct_case);
+        for step in 0..12 {
+            direct.particles = iterative.particles.clone();
+            direct.t = iterative.t;
+            let p0 = iterative.particles.p.clone();
+            iterative.advance().unwrap();
+            let sd = direct.advance().unwrap();
+            // LU backward error ~ n eps; 1e-10 leaves two orders for the conditioning
+            // of the residual's own evaluation.
+            assert!(
+                sd.pressure.residual < 1e-10,
+                "step {step}: direct residual {:e}",
+                sd.pressure.residual
+            );
+            let scale = (0..p0.len())
+                .map(|i| (iterative.particles.p[i] - p0[i]).abs())
+                .fold(0.0, f64::max);
+            let diff = (0..p0.len())
+                .map(|i| (iterative.particles.p[i] - direct.particles.p[i]).abs())
+                .fold(0.0, f64::max);
+            let cond = (1.5f64 / 0.05).powi(2);
+            assert!(
+                diff <= cond * tol * scale,
+                "step {step}: {diff:e} of {scale:e}"
+            );
+        }
     }
 }

@@ -2,11 +2,28 @@
 //! (rebuilt in place, and kept across steps while it converges well), and BiCGStab with the failure as a [`StepError`].
 
 use super::StepError;
-use crate::config::Preconditioner as PrecondKind;
+use crate::config::{Method, Preconditioner as PrecondKind, Solver};
 use crate::linalg::{
-    bicgstab, Amg, AmgOptions, BicgstabWorkspace, CsrMatrix, Ilu0, Jacobi, LinalgError,
+    bicgstab, Amg, AmgOptions, BicgstabWorkspace, CsrMatrix, DirectLu, Ilu0, Jacobi, LinalgError,
     Preconditioner, SolveStats, SolverOptions,
 };
+
+/// What a case asks of the solves (`[solver] method` and `preconditioner`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Choice {
+    pub method: Method,
+    /// The preconditioner of an iterative solve.
+    pub preconditioner: PrecondKind,
+}
+
+impl From<&Solver> for Choice {
+    fn from(s: &Solver) -> Self {
+        Choice {
+            method: s.method,
+            preconditioner: s.preconditioner,
+        }
+    }
+}
 use serde::{Deserialize, Serialize};
 
 /// The two matrices of a step.
@@ -52,6 +69,8 @@ enum Built {
     Ilu0(Ilu0),
     /// Boxed: the hierarchy keeps its set-up storage inline.
     Amg(Box<Amg>),
+    /// `method = "direct"`: the exact inverse, factorised anew for each matrix.
+    Direct(DirectLu),
 }
 
 /// The preconditioner of one system, kept between steps: its storage is reused, and
@@ -94,15 +113,17 @@ pub struct SolverState {
 
 impl PreconditionerSlot {
     /// The preconditioner for `a`: the kept one, unless it is stale, missing or of
-    /// another size, in which case it is rebuilt from `a` first.
+    /// another size, in which case it is rebuilt from `a` first. A direct solve's
+    /// factorisation is always of `a`.
     pub fn prepare(
         &mut self,
         a: &CsrMatrix,
-        pk: PrecondKind,
+        pk: Choice,
         system: System,
     ) -> Result<&dyn Preconditioner, StepError> {
         let fits = self.kept.matrix.as_ref().is_some_and(|m| m.n == a.n);
-        if self.built.is_none() || self.kept.stale || !fits {
+        let direct = pk.method == Method::Direct;
+        if direct || self.built.is_none() || self.kept.stale || !fits {
             self.rebuild(a, pk, system)?;
         } else {
             self.fresh = false;
@@ -113,6 +134,9 @@ impl PreconditionerSlot {
     /// Account a solve with the kept preconditioner: the first after a build sets the
     /// baseline; one more than [`ITERATION_RISE`] above it makes the next step rebuild.
     pub fn record(&mut self, iterations: usize) {
+        if matches!(self.built, Some(Built::Direct(_))) {
+            return; // factorised for each matrix: nothing to keep track of
+        }
         match self.kept.baseline {
             None => self.kept.baseline = Some(iterations),
             Some(b) if iterations > b + ITERATION_RISE => self.kept.stale = true,
@@ -138,12 +162,7 @@ impl PreconditionerSlot {
     }
 
     /// Take a checkpoint's state: rebuild from its matrix unless it was stale anyway.
-    pub fn restore(
-        &mut self,
-        kept: &Kept,
-        pk: PrecondKind,
-        system: System,
-    ) -> Result<(), StepError> {
+    pub fn restore(&mut self, kept: &Kept, pk: Choice, system: System) -> Result<(), StepError> {
         self.built = None;
         self.kept = kept.clone();
         self.fresh = false;
@@ -160,26 +179,36 @@ impl PreconditionerSlot {
     pub fn rebuild(
         &mut self,
         a: &CsrMatrix,
-        pk: PrecondKind,
+        pk: Choice,
         system: System,
     ) -> Result<&dyn Preconditioner, StepError> {
         self.build(a, pk, system)?;
-        match &mut self.kept.matrix {
-            Some(m) => m.copy_from(a),
-            slot => *slot = Some(a.clone()),
+        if pk.method == Method::Direct {
+            // Factorised for this matrix only: nothing is kept for later steps, and a
+            // checkpoint carries nothing.
+            self.kept = Kept::default();
+        } else {
+            match &mut self.kept.matrix {
+                Some(m) => m.copy_from(a),
+                slot => *slot = Some(a.clone()),
+            }
+            self.kept.baseline = None;
+            self.kept.stale = false;
         }
-        self.kept.baseline = None;
-        self.kept.stale = false;
         self.fresh = true;
         Ok(self.get())
     }
 
-    fn build(&mut self, a: &CsrMatrix, pk: PrecondKind, system: System) -> Result<(), StepError> {
+    fn build(&mut self, a: &CsrMatrix, pk: Choice, system: System) -> Result<(), StepError> {
         let err = |e: LinalgError| StepError::Preconditioner {
             stage: system.name(),
             message: e.to_string(),
         };
-        match (pk, system, &mut self.built) {
+        if pk.method == Method::Direct {
+            self.built = Some(Built::Direct(DirectLu::new(a).map_err(err)?));
+            return Ok(());
+        }
+        match (pk.preconditioner, system, &mut self.built) {
             (PrecondKind::Amg, System::Pressure, Some(Built::Amg(m))) => {
                 m.rebuild(a).map_err(err)?
             }
@@ -209,6 +238,7 @@ impl PreconditionerSlot {
             Built::Jacobi(j) => j,
             Built::Ilu0(f) => f,
             Built::Amg(m) => m.as_ref(),
+            Built::Direct(lu) => lu,
         }
     }
 }
@@ -245,6 +275,13 @@ mod tests {
     use crate::linalg::test_util::poisson_2d;
     use crate::linalg::PreconditionerWorkspace;
 
+    fn it(preconditioner: PrecondKind) -> Choice {
+        Choice {
+            method: Method::Iterative,
+            preconditioner,
+        }
+    }
+
     fn scaled(a: &CsrMatrix, k: f64) -> CsrMatrix {
         let mut b = a.clone();
         b.values.iter_mut().for_each(|v| *v *= k);
@@ -266,7 +303,7 @@ mod tests {
     fn kept_until_the_iterations_rise() {
         let (a, b) = (poisson_2d(12, 12), scaled(&poisson_2d(12, 12), 1.5));
         let mut slot = PreconditionerSlot::default();
-        let pk = PrecondKind::Amg;
+        let pk = it(PrecondKind::Amg);
         slot.prepare(&a, pk, System::Pressure).unwrap();
         assert_eq!(slot.kept().matrix.as_ref(), Some(&a));
         slot.record(6);
@@ -312,6 +349,7 @@ mod tests {
             (PrecondKind::Amg, System::Viscous),
             (PrecondKind::Jacobi, System::Pressure),
         ] {
+            let pk = it(pk);
             let mut slot = PreconditionerSlot::default();
             slot.prepare(&a, pk, system).unwrap();
             slot.record(4);
@@ -328,8 +366,40 @@ mod tests {
             ..Kept::default()
         };
         let mut slot = PreconditionerSlot::default();
-        slot.restore(&stale, PrecondKind::Amg, System::Pressure)
+        slot.restore(&stale, it(PrecondKind::Amg), System::Pressure)
             .unwrap();
         assert!(slot.built.is_none());
+    }
+
+    /// Checks: with `method = "direct"` every prepare factorises the matrix it is given
+    /// (a kept factorisation of an earlier matrix would not be exact), the application is
+    /// A^{-1} to round-off (bound as in `linalg::direct`), and nothing is kept for a
+    /// checkpoint.
+    #[test]
+    fn direct_factorises_every_matrix_and_keeps_nothing() {
+        let (a, b) = (poisson_2d(12, 12), scaled(&poisson_2d(12, 12), 1.5));
+        let pk = Choice {
+            method: Method::Direct,
+            preconditioner: PrecondKind::Amg,
+        };
+        let mut slot = PreconditionerSlot::default();
+        for m in [&a, &b] {
+            let x: Vec<f64> = (0..m.n).map(|i| (i as f64 * 0.37).sin()).collect();
+            let mut rhs = vec![0.0; m.n];
+            m.spmv(&x, &mut rhs);
+            let mut z = vec![0.0; m.n];
+            slot.prepare(m, pk, System::Pressure).unwrap().apply(
+                &rhs,
+                &mut z,
+                &mut PreconditionerWorkspace::default(),
+            );
+            let err = z
+                .iter()
+                .zip(&x)
+                .fold(0.0, |e: f64, (u, v)| e.max((u - v).abs()));
+            assert!(err < 1e-12, "error {err}");
+            slot.record(1);
+            assert_eq!(slot.kept(), &Kept::default());
+        }
     }
 }
