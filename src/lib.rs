@@ -6,6 +6,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod analysis;
+pub mod bench;
 pub mod blasius;
 pub mod checkpoint;
 pub mod config;

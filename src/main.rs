@@ -87,6 +87,39 @@ enum Command {
     /// Run a validation study against the literature and write its report under paper/.
     #[command(after_help = VALIDATE_EXAMPLES)]
     Validate(ValidateArgs),
+    /// Time the step on the free-surface benchmark tank: us per particle per step, each
+    /// stage's share, pressure iterations, peak host and device memory, per size and
+    /// backend.
+    #[command(after_help = BENCH_EXAMPLES)]
+    Bench(BenchArgs),
+}
+
+const BENCH_EXAMPLES: &str = "Examples:
+  isph bench                                 # the CPU at 10k, 40k, 160k and 640k particles
+  isph bench --sizes 10k,40k --steps 20
+  isph bench --backend cpu,gpu --sizes 160k,640k   # both, with the GPU's speed-up
+
+Each size runs in a process of its own, so each peak memory is that size's alone.
+Timings depend on the machine and its load: compare them as ratios taken one after the
+other. The same tank as examples/timing.rs.";
+
+#[derive(Debug, Args)]
+struct BenchArgs {
+    /// Backends to time, comma-separated: `cpu`, `gpu`, `auto`; with two, the speed-up
+    /// of the second over the first [default: cpu].
+    #[arg(long, value_delimiter = ',', value_name = "NAMES")]
+    backend: Vec<isph::config::BackendChoice>,
+    /// Particle counts, comma-separated (2.5k, 10k, 640k, 1.2M, ...) [default:
+    /// 10k,40k,160k,640k].
+    #[arg(long, value_delimiter = ',', value_name = "SIZES")]
+    sizes: Vec<isph::bench::Size>,
+    /// Timed steps per size, after the warm-up steps.
+    #[arg(long, default_value_t = 10, value_name = "N")]
+    steps: usize,
+    /// Measure one size on one backend and print it as JSON (what each child process of
+    /// `isph bench` does).
+    #[arg(long, hide = true)]
+    child: bool,
 }
 
 const VALIDATE_EXAMPLES: &str = "Examples:
@@ -212,7 +245,81 @@ fn main() -> ExitCode {
             verify(args)
         }
         Command::Validate(args) => validate(args),
+        Command::Bench(args) => bench(args),
     }
+}
+
+/// `isph bench`: each (backend, size) in a child process of its own, then the table.
+fn bench(args: BenchArgs) -> ExitCode {
+    use isph::config::BackendChoice;
+    let backends = if args.backend.is_empty() {
+        vec![BackendChoice::Cpu]
+    } else {
+        args.backend.clone()
+    };
+    let sizes = if args.sizes.is_empty() {
+        ["10k", "40k", "160k", "640k"]
+            .map(|s| s.parse().expect("a standard size"))
+            .to_vec()
+    } else {
+        args.sizes.clone()
+    };
+    if args.steps == 0 {
+        eprintln!("error: `--steps` = 0: time at least one step");
+        return ExitCode::from(2);
+    }
+    if args.child {
+        let (backend, size) = (backends[0], &sizes[0]);
+        return match isph::bench::measure(size, backend, args.steps) {
+            Ok(m) => {
+                println!(
+                    "{}",
+                    serde_json::to_string(&m).expect("a measurement serialises")
+                );
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::from(2)
+            }
+        };
+    }
+    let exe = match std::env::current_exe() {
+        Ok(e) => e,
+        Err(e) => {
+            eprintln!("error: cannot find this executable to run the sizes: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    println!("rayon threads: {}", rayon::current_num_threads());
+    let mut rows = Vec::new();
+    for backend in &backends {
+        for size in &sizes {
+            eprintln!("bench: {} particles on {backend} ...", size.label);
+            let out = std::process::Command::new(&exe)
+                .args(["bench", "--child", "--backend", &backend.to_string()])
+                .args(["--sizes", &size.label, "--steps", &args.steps.to_string()])
+                .stderr(std::process::Stdio::inherit())
+                .output();
+            let out = match out {
+                Ok(o) if o.status.success() => o,
+                Ok(_) => return ExitCode::from(2),
+                Err(e) => {
+                    eprintln!("error: cannot run the child process: {e}");
+                    return ExitCode::from(1);
+                }
+            };
+            match serde_json::from_slice(&out.stdout) {
+                Ok(m) => rows.push(m),
+                Err(e) => {
+                    eprintln!("error: the child process printed no measurement: {e}");
+                    return ExitCode::from(1);
+                }
+            }
+        }
+    }
+    print!("{}", isph::bench::table(&rows));
+    ExitCode::SUCCESS
 }
 
 /// `isph validate STUDY`: run it and write the report.

@@ -877,3 +877,28 @@ fn backend_choice_is_logged_or_refused() {
     assert!(stderr(&o).contains("cpu, gpu or auto"), "{}", stderr(&o));
     fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `isph bench` times each size in a child process and prints one row per size with
+/// its particle count; a size that is not a count and `--steps 0` exit 2 naming the
+/// option.
+#[test]
+fn bench_prints_a_row_per_size_and_refuses_bad_sizes() {
+    let dir = temp_dir("bench");
+    let o = isph(&["bench", "--sizes", "500,1k", "--steps", "1"], &dir);
+    assert_exit(&o, 0);
+    let out = String::from_utf8_lossy(&o.stdout).into_owned();
+    let rows: Vec<&str> = out
+        .lines()
+        .filter(|l| l.split_whitespace().nth(1) == Some("cpu"))
+        .collect();
+    assert_eq!(rows.len(), 2, "{out}");
+    for (row, size) in rows.iter().zip(["500", "1k"]) {
+        assert!(row.trim_start().starts_with(size), "{row}");
+    }
+    let o = isph(&["bench", "--sizes", "ten"], &dir);
+    assert_exit(&o, 2);
+    assert!(stderr(&o).contains("--sizes"), "{}", stderr(&o));
+    let o = isph(&["bench", "--steps", "0"], &dir);
+    assert_exit(&o, 2);
+    assert!(stderr(&o).contains("--steps"), "{}", stderr(&o));
+}
