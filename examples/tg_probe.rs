@@ -89,7 +89,7 @@ fn main() {
         worst = worst.max(err);
         if sim.step.is_multiple_of(every) || sim.step < 12 {
             println!(
-                "step {:5} t {:.4} dt {:.5} max_div {:.3e} growth {:.3} |p| {:.4} |p-pe| {:.4e} speed_err {:.5} p_it {}",
+                "step {:5} t {:.4} dt {:.5} max_div {:.3e} growth {:.3} |p| {:.4} |p-pe| {:.4e} speed_err {:+.5} p_it {}",
                 sim.step,
                 sim.t,
                 st.dt,
@@ -97,7 +97,7 @@ fn main() {
                 if prev > 0.0 { st.max_div / prev } else { 0.0 },
                 pmax,
                 perr,
-                err,
+                (st.max_speed - decay) / decay,
                 st.pressure.iterations
             );
             if !loc.is_empty() {
