@@ -519,6 +519,42 @@ pub struct Output {
     pub frame_interval: f64,
     /// Steps between progress lines on stderr (0: none).
     pub log_every: usize,
+    /// Free-surface elevation probes: the x of each (inside `domain.x`, no two equal).
+    /// Each step appends t and the surface height y at each probe to `surface.csv`
+    /// (columns `t, eta_x<X>`; the definition, the highest y where the kernel-sum water
+    /// fraction is 1/2, is in `diagnostics::surface`), and `summary.json` gives each
+    /// probe's mean, amplitude and spectral peak, the first probe's as
+    /// `surface_frequency`. Needs the free surface on. Empty (the default): no probes.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub surface_probes: Vec<f64>,
+    /// A regular grid on which the vorticity is written with every frame
+    /// (`vorticity/NNNNNN.vti`, listed in `vorticity.pvd`; `diagnostics::vorticity`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub vorticity_grid: Option<VorticityGrid>,
+    /// Times at which a picture of the free surface and the vorticity contours on
+    /// `vorticity_grid` is drawn (`snapshots/t-<T>.svg` and `.png`; like the paper's
+    /// Figs. 14-22): at the first step that reaches each. Needs `vorticity_grid`.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub snapshot_times: Vec<f64>,
+}
+
+/// A rectangle of grid points every `spacing` from its lower-left corner (`[output]
+/// vorticity_grid = { x = [..], y = [..], spacing = s }`).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct VorticityGrid {
+    /// `[xmin, xmax]` of the grid.
+    pub x: [f64; 2],
+    /// `[ymin, ymax]` of the grid.
+    pub y: [f64; 2],
+    /// Distance between grid points (> 0); at most [`VorticityGrid::MAX_POINTS`] points.
+    pub spacing: f64,
+}
+
+impl VorticityGrid {
+    /// The largest grid accepted: 4 million points, 64 MB per frame as two f64 arrays
+    /// (a typo in `spacing` should be an error, not a full disk).
+    pub const MAX_POINTS: f64 = 4.0e6;
 }
 
 impl Default for Output {
@@ -526,6 +562,9 @@ impl Default for Output {
         Output {
             frame_interval: 0.0,
             log_every: 100,
+            surface_probes: Vec::new(),
+            vorticity_grid: None,
+            snapshot_times: Vec::new(),
         }
     }
 }

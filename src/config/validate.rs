@@ -1097,13 +1097,80 @@ impl Checker<'_, '_> {
     }
 
     fn output(&self) -> Check {
-        let v = self.case.output.frame_interval;
+        let o = &self.case.output;
+        let v = o.frame_interval;
         self.ensure(
             v >= 0.0 && v.is_finite(),
             "output.frame_interval",
             format!("{v:?}"),
             "must be a non-negative number (0: only the first and last frames)",
-        )
+        )?;
+        let [x0, x1] = self.case.domain.x;
+        for (k, &x) in o.surface_probes.iter().enumerate() {
+            let key = format!("output.surface_probes[{k}]");
+            self.ensure(
+                x.is_finite() && x > x0 && x < x1,
+                &key,
+                format!("{x:?}"),
+                format!("must be an x inside the domain, between {x0} and {x1}"),
+            )?;
+            self.ensure(
+                !o.surface_probes[..k].contains(&x),
+                &key,
+                format!("{x:?}"),
+                "must differ from the probes before it (each x once)",
+            )?;
+        }
+        if !o.surface_probes.is_empty() {
+            self.ensure(
+                self.case.free_surface.enabled,
+                "output.surface_probes",
+                format!("{:?}", o.surface_probes),
+                "need a free surface: set `free_surface.enabled = true` or remove the probes",
+            )?;
+        }
+        if let Some(g) = &o.vorticity_grid {
+            for (axis, [a, b]) in [("x", g.x), ("y", g.y)] {
+                self.ensure(
+                    a.is_finite() && b.is_finite() && a <= b,
+                    &format!("output.vorticity_grid.{axis}"),
+                    format!("[{a:?}, {b:?}]"),
+                    "must be [min, max] with min <= max, both finite",
+                )?;
+            }
+            self.positive(
+                g.spacing,
+                "output.vorticity_grid.spacing",
+                "must be a positive distance between grid points",
+            )?;
+            let points = ((g.x[1] - g.x[0]) / g.spacing + 1.0) * ((g.y[1] - g.y[0]) / g.spacing + 1.0);
+            self.ensure(
+                points <= crate::config::VorticityGrid::MAX_POINTS,
+                "output.vorticity_grid.spacing",
+                format!("{:?}", g.spacing),
+                format!(
+                    "gives {points:.3e} grid points; at most {:e} (a larger spacing or a smaller rectangle)",
+                    crate::config::VorticityGrid::MAX_POINTS
+                ),
+            )?;
+        }
+        for (k, &t) in o.snapshot_times.iter().enumerate() {
+            self.ensure(
+                t.is_finite() && t >= 0.0,
+                &format!("output.snapshot_times[{k}]"),
+                format!("{t:?}"),
+                "must be a non-negative time",
+            )?;
+        }
+        if !o.snapshot_times.is_empty() {
+            self.ensure(
+                o.vorticity_grid.is_some(),
+                "output.snapshot_times",
+                format!("{:?}", o.snapshot_times),
+                "need `output.vorticity_grid` (the pictures draw the vorticity on it)",
+            )?;
+        }
+        Ok(())
     }
 
     fn checkpoint(&self) -> Check {

@@ -4,6 +4,7 @@
 //!   fsync, rename, fsync the directory, so a killed run never leaves a half-written file.
 //! * [`vtk`] — [`write_vtu`] (VTK XML UnstructuredGrid of the particles, inline base64 binary,
 //!   `UInt64` headers) and [`PvdWriter`] (a `.pvd` time collection rewritten after each frame).
+//!   [`write_vti`]: scalar fields on a regular grid (VTK XML ImageData), the vorticity.
 //! * [`csv`] — [`CsvLog`], an append-only CSV time series with a fixed header, one `write` per
 //!   row.
 //!
@@ -16,7 +17,7 @@ pub mod vtk;
 
 pub use atomic::{remove_stale_temp_files, write_atomic, write_json_atomic};
 pub use csv::CsvLog;
-pub use vtk::{render_vtu, write_vtu, PointData, PvdWriter};
+pub use vtk::{render_vti, render_vtu, write_vti, write_vtu, PointData, PvdWriter};
 
 /// A fresh, empty, uniquely named directory under the system temp dir for one test.
 #[cfg(test)]

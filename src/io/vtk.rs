@@ -237,6 +237,66 @@ pub fn write_vtu(path: &Path, x: &[f64], y: &[f64], data: &[PointData]) -> io::R
     write_atomic(path, &bytes)
 }
 
+/// The complete `.vti` file (VTK XML `ImageData`, format version 1.0) of scalar point
+/// fields on a regular 2D grid of `nx` x `ny` points (z = 0) from `origin` every
+/// `spacing`, values x fastest; the arrays encoded as in the `.vtu` frames (inline base64,
+/// UInt64 headers). Errors (`InvalidInput`) on an array whose length is not nx ny, an
+/// empty or duplicate name, or an empty grid.
+pub fn render_vti(
+    origin: [f64; 2],
+    spacing: f64,
+    (nx, ny): (usize, usize),
+    fields: &[(&str, &[f64])],
+) -> io::Result<Vec<u8>> {
+    let n = nx * ny;
+    if n == 0 {
+        return Err(invalid("render_vti: the grid has no points".into()));
+    }
+    for (i, (name, v)) in fields.iter().enumerate() {
+        if name.is_empty() || fields[..i].iter().any(|(m, _)| m == name) {
+            return Err(invalid(format!("render_vti: bad or duplicate name {name:?}")));
+        }
+        if v.len() != n {
+            return Err(invalid(format!(
+                "render_vti: {name:?} has {} values for {n} points",
+                v.len()
+            )));
+        }
+    }
+    let extent = format!("0 {} 0 {} 0 0", nx - 1, ny - 1);
+    let mut out = Vec::new();
+    out.extend_from_slice(
+        format!(
+            "<?xml version=\"1.0\"?>\n\
+<VTKFile type=\"ImageData\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n\
+  <ImageData WholeExtent=\"{extent}\" Origin=\"{:?} {:?} 0\" Spacing=\"{spacing:?} {spacing:?} {spacing:?}\">\n\
+    <Piece Extent=\"{extent}\">\n      <PointData>\n",
+            origin[0], origin[1]
+        )
+        .as_bytes(),
+    );
+    for (name, v) in fields {
+        let attrs = format!(
+            "type=\"Float64\" Name=\"{}\" NumberOfComponents=\"1\"",
+            xml_escape_attr(name)
+        );
+        push_data_array(&mut out, &attrs, &f64_le_bytes(v.iter().copied()));
+    }
+    out.extend_from_slice(b"      </PointData>\n    </Piece>\n  </ImageData>\n</VTKFile>\n");
+    Ok(out)
+}
+
+/// Write [`render_vti`]'s file to `path` atomically.
+pub fn write_vti(
+    path: &Path,
+    origin: [f64; 2],
+    spacing: f64,
+    size: (usize, usize),
+    fields: &[(&str, &[f64])],
+) -> io::Result<()> {
+    write_atomic(path, &render_vti(origin, spacing, size, fields)?)
+}
+
 /// A `.pvd` collection listing frames with their times, rewritten atomically after each frame,
 /// so the file on disk always lists exactly the frames added so far.
 ///
@@ -735,5 +795,34 @@ mod tests {
         assert!(orphan.add(0.0, "a.vtu").is_err());
         assert!(orphan.entries().is_empty());
         fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// Checks: the `.vti` is well-formed VTK ImageData with the extent, origin and spacing
+    /// of the grid, and its arrays decode bit for bit (NaN included); a wrong length, a
+    /// duplicate name and an empty grid are errors.
+    #[test]
+    fn vti_round_trips_bit_for_bit() {
+        let omega = [0.5, -1.0, f64::NAN, 2.0, 0.0, -0.0];
+        let phi = [1.0, 0.9, 0.0, 0.5, 1.0 / 3.0, 1e-300];
+        let bytes = render_vti([-1.5, 0.25], 0.1, (3, 2), &[("omega", &omega), ("phi", &phi)])
+            .unwrap();
+        let root = parse_xml(std::str::from_utf8(&bytes).unwrap());
+        assert_eq!(root.attr("type"), Some("ImageData"));
+        assert_eq!(root.attr("header_type"), Some("UInt64"));
+        let img = root.child("ImageData");
+        assert_eq!(img.attr("WholeExtent"), Some("0 2 0 1 0 0"));
+        assert_eq!(img.attr("Origin"), Some("-1.5 0.25 0"));
+        assert_eq!(img.attr("Spacing"), Some("0.1 0.1 0.1"));
+        let pd = img.child("Piece").child("PointData");
+        let arr = |n: &str| {
+            pd.children_named("DataArray")
+                .find(|a| a.attr("Name") == Some(n))
+                .unwrap()
+        };
+        assert_eq!(as_f64(&payload(arr("omega"))), bits(&omega));
+        assert_eq!(as_f64(&payload(arr("phi"))), bits(&phi));
+        assert!(render_vti([0.0; 2], 1.0, (3, 2), &[("a", &omega[..5])]).is_err());
+        assert!(render_vti([0.0; 2], 1.0, (3, 2), &[("a", &omega), ("a", &phi)]).is_err());
+        assert!(render_vti([0.0; 2], 1.0, (0, 2), &[]).is_err());
     }
 }

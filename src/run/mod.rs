@@ -15,6 +15,14 @@
 //!   cl_p, cl_v` of the first `[[body]]`, then the same six for each further body with the
 //!   suffix `_k`, k its 0-based place among the `[[body]]` tables (`cd_1, cl_1, ...` for
 //!   the second). Appended and cut back on resume like `steps.csv`.
+//! * `surface.csv` — only with `[output] surface_probes`: one row per time step, `t` and
+//!   the free-surface height at each probe ([`surface_columns`],
+//!   [`crate::diagnostics::surface`]). Appended and cut back on resume like `forces.csv`.
+//! * `vorticity/NNNNNN.vti` and `vorticity.pvd` — only with `[output] vorticity_grid`: the
+//!   vorticity and the water fraction on the grid with every frame, same number and time
+//!   ([`crate::diagnostics::vorticity`]).
+//! * `snapshots/t-<T>.svg`, `.png` — only with `[output] snapshot_times`: the free surface
+//!   and vorticity contours at each time ([`snapshots`]).
 //! * `timings.csv` — wall-clock seconds of each stage of each step ([`TimingRow`]).
 //! * `frames/NNNNNN.vtu` and `frames.pvd` — particle frames for ParaView at t = 0, every
 //!   `output.frame_interval` of simulated time, and at the end (also when a step fails:
@@ -46,11 +54,12 @@ mod outputs;
 pub mod picture;
 pub mod progress;
 mod resume;
+pub mod snapshots;
 mod summary;
 
 pub use diagnosis::{Failure, ParticleReport};
 pub use error::{signal_name, RunError};
-pub use outputs::{forces_columns, StepRow, TimingRow, FORCES_COLUMNS};
+pub use outputs::{forces_columns, surface_columns, StepRow, TimingRow, FORCES_COLUMNS};
 pub use resume::resume_run;
 pub use summary::{RunStatus, RunSummary};
 
@@ -220,6 +229,10 @@ impl Run<'_> {
                         self.frames.write(&self.sim, self.sim.t)?;
                         self.next_frame = next_frame_after(self.sim.t, interval);
                     }
+                    let times = &self.sim.case.output.snapshot_times;
+                    for t in snapshots::due(times, t_before, self.sim.t) {
+                        snapshots::write(self.out, &self.sim, t)?;
+                    }
                     if self.ckpt.due(self.sim.step) {
                         self.checkpoint()?;
                     }
@@ -363,9 +376,12 @@ pub fn run_case(case: Case, opts: &RunOptions) -> Result<RunSummary, RunError> {
     );
     log_backend(&backend, &sim);
 
-    let logs = Logs::create(out, sim.case.bodies.len())?;
-    let mut frames = Frames::new(out);
+    let logs = Logs::create(out, &sim.case)?;
+    let mut frames = Frames::new(out, &sim.case);
     frames.write(&sim, sim.t)?;
+    for t in snapshots::due(&sim.case.output.snapshot_times, f64::NEG_INFINITY, sim.t) {
+        snapshots::write(out, &sim, t)?;
+    }
     let carried = Carried {
         next_frame: next_frame_after(0.0, sim.case.output.frame_interval),
         totals: Totals::default(),

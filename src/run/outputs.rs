@@ -1,11 +1,14 @@
-//! What a run writes as it goes: the CSV logs (`steps.csv`, `timings.csv`, `forces.csv`),
-//! the frames and their `.pvd`, and the output directory they live in.
+//! What a run writes as it goes: the CSV logs (`steps.csv`, `timings.csv`, `forces.csv`,
+//! `surface.csv`), the frames and their `.pvd` (with the vorticity grids and theirs), and
+//! the output directory they live in.
 
 use super::error::{IoContext, RunError};
 use crate::checkpoint;
+use crate::config::Case;
 use crate::diagnostics::forces::{ForceCoefficients, Surface};
+use crate::diagnostics::{surface, vorticity};
 use crate::io::csv::{header_of, real};
-use crate::io::{write_vtu, CsvLog, PointData, PvdWriter};
+use crate::io::{write_vti, write_vtu, CsvLog, PointData, PvdWriter};
 use crate::particles::{Kind, Particles};
 use crate::scheme::{Simulation, StepStats};
 use serde::Serialize;
@@ -170,6 +173,15 @@ pub(super) fn forces_row(t: f64, forces: &[(ForceCoefficients, Surface)]) -> Vec
     row
 }
 
+/// Columns of `surface.csv` for the probes at `probes`: `t`, then `eta_x<X>` for each, X
+/// the probe's x as Rust writes it (`eta_x12.5`, `eta_x-3`): a resumed run whose probes
+/// moved then finds a header that differs and starts the log afresh.
+pub fn surface_columns(probes: &[f64]) -> Vec<String> {
+    let mut cols = vec!["t".to_string()];
+    cols.extend(probes.iter().map(|x| format!("eta_x{x}")));
+    cols
+}
+
 /// Files whose presence marks a directory as holding a run.
 pub(super) const RUN_MARKERS: [&str; 3] = ["summary.json", "steps.csv", checkpoint::DIR_NAME];
 
@@ -183,11 +195,16 @@ pub(super) fn remove_if_present(path: &Path) -> Result<(), RunError> {
 /// Frame number of a frame file name (`000012.vtu`, or the temp file of a killed write
 /// of it, `.000012.vtu.tmp.*`).
 fn frame_number(name: &str) -> Option<usize> {
+    numbered(name, "vtu")
+}
+
+/// The number of a file `NNNNNN.EXT` (or of the temp file of a killed write of it).
+fn numbered(name: &str, ext: &str) -> Option<usize> {
     let base = match name.strip_prefix('.') {
         Some(rest) => rest.split_once(".tmp.")?.0,
         None => name,
     };
-    let digits = base.strip_suffix(".vtu")?;
+    let digits = base.strip_suffix(ext)?.strip_suffix('.')?;
     if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
         return None;
     }
@@ -207,6 +224,27 @@ pub(super) fn remove_frames_from(frames: &Path, from: usize) -> Result<(), RunEr
     Ok(())
 }
 
+/// Remove the files `NNNNNN.EXT` (and temp files of their writes) numbered `from` or more
+/// in `dir`; nothing when `dir` does not exist.
+pub(super) fn remove_numbered_from(dir: &Path, ext: &str, from: usize) -> Result<(), RunError> {
+    let entries = match fs::read_dir(dir) {
+        Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(()),
+        other => other.at(dir)?,
+    };
+    for entry in entries {
+        let entry = entry.at(dir)?;
+        let name = entry.file_name();
+        let number = numbered(&name.to_string_lossy(), ext);
+        if number.is_some_and(|k| k >= from) && entry.file_type().at(dir)?.is_file() {
+            fs::remove_file(entry.path()).at(&entry.path())?;
+        }
+    }
+    Ok(())
+}
+
+/// The directory of the vorticity grids, beside `frames/`.
+pub(super) const VORTICITY_DIR: &str = "vorticity";
+
 /// Refuse a directory holding a run (unless `force`), create it and `frames/`, and with
 /// `force` remove the outputs an earlier run left (only files this module writes).
 pub(super) fn prepare_dir(out: &Path, force: bool) -> Result<(), RunError> {
@@ -225,8 +263,10 @@ pub(super) fn prepare_dir(out: &Path, force: bool) -> Result<(), RunError> {
             "summary.json",
             "steps.csv",
             "forces.csv",
+            "surface.csv",
             "timings.csv",
             "frames.pvd",
+            "vorticity.pvd",
             "picture.svg",
             "picture.png",
             "case.resolved.toml",
@@ -236,6 +276,8 @@ pub(super) fn prepare_dir(out: &Path, force: bool) -> Result<(), RunError> {
         // Old frames (and temp files of killed frame writes): a shorter run must not
         // leave frames of a longer one behind.
         remove_frames_from(&frames, 0)?;
+        remove_numbered_from(&out.join(VORTICITY_DIR), "vti", 0)?;
+        super::snapshots::remove_all(out)?;
         // Old checkpoints: a resume must never pick up the earlier run's.
         let ck = out.join(checkpoint::DIR_NAME);
         for (_, path) in checkpoint::list(&ck).at(&ck)? {
@@ -259,30 +301,46 @@ pub(super) struct Frames {
     pub(super) count: usize,
     /// Step of the last frame written.
     pub(super) last_step: Option<usize>,
+    /// With `[output] vorticity_grid`: its points, and `vorticity.pvd` listing the grid
+    /// of each frame (`vorticity/NNNNNN.vti`, the number of its frame).
+    pub(super) vorticity: Option<(vorticity::Lattice, PvdWriter)>,
 }
 
 impl Frames {
-    pub(super) fn new(out: &Path) -> Frames {
+    pub(super) fn new(out: &Path, case: &Case) -> Frames {
         Frames {
             dir: out.join("frames"),
             pvd: PvdWriter::new(out.join("frames.pvd")),
             count: 0,
             last_step: None,
+            vorticity: case
+                .output
+                .vorticity_grid
+                .as_ref()
+                .map(|g| (vorticity::Lattice::of(g), PvdWriter::new(out.join("vorticity.pvd")))),
         }
     }
 
-    /// Frames of a resumed run: those listed in its checkpoint.
+    /// Frames of a resumed run: those listed in its checkpoint; the vorticity grids of
+    /// those of them that have one (the grid may have been added on resume).
     pub(super) fn resumed(
         out: &Path,
+        case: &Case,
         entries: Vec<(f64, String)>,
         last_step: Option<usize>,
     ) -> Frames {
-        Frames {
-            dir: out.join("frames"),
-            count: entries.len(),
-            pvd: PvdWriter::with_entries(out.join("frames.pvd"), entries),
-            last_step,
+        let mut frames = Frames::new(out, case);
+        if let Some((_, pvd)) = &mut frames.vorticity {
+            let listed = entries.iter().enumerate().filter_map(|(k, (t, _))| {
+                let file = format!("{VORTICITY_DIR}/{k:06}.vti");
+                out.join(&file).is_file().then_some((*t, file))
+            });
+            *pvd = PvdWriter::with_entries(out.join("vorticity.pvd"), listed.collect());
         }
+        frames.count = entries.len();
+        frames.pvd = PvdWriter::with_entries(out.join("frames.pvd"), entries);
+        frames.last_step = last_step;
+        frames
     }
 
     /// Write the current state as the next frame and list it in the `.pvd` at time `t`.
@@ -295,6 +353,18 @@ impl Frames {
         self.pvd
             .add(t, &format!("frames/{name}"))
             .at(self.pvd.path())?;
+        if let Some((lattice, pvd)) = &mut self.vorticity {
+            // `frames/` and `vorticity/` are side by side in the output directory.
+            let dir = self.dir.with_file_name(VORTICITY_DIR);
+            fs::create_dir_all(&dir).at(&dir)?;
+            let path = dir.join(format!("{:06}.vti", self.count));
+            let file = format!("{VORTICITY_DIR}/{:06}.vti", self.count);
+            let g = vorticity::on_grid(&sim.particles, &sim.period, lattice);
+            let size = (lattice.nx, lattice.ny);
+            let fields: [(&str, &[f64]); 2] = [("vorticity", &g.omega), ("phi", &g.phi)];
+            write_vti(&path, lattice.origin, lattice.spacing, size, &fields).at(&path)?;
+            pvd.add(t, &file).at(pvd.path())?;
+        }
         self.count += 1;
         self.last_step = Some(sim.step);
         Ok(())
@@ -340,24 +410,41 @@ pub(super) fn next_frame_after(t: f64, interval: f64) -> f64 {
     }
 }
 
-/// The CSV logs of a run: `steps.csv`, `timings.csv` and, for a case with bodies,
-/// `forces.csv`.
+/// The CSV logs of a run: `steps.csv`, `timings.csv`, for a case with bodies
+/// `forces.csv`, and with `[output] surface_probes` `surface.csv`.
 pub(super) struct Logs {
     pub(super) steps: CsvLog,
     pub(super) timings: CsvLog,
     pub(super) forces: Option<CsvLog>,
+    pub(super) surface: Option<CsvLog>,
 }
 
 impl Logs {
-    /// New logs in `out` for a case with `bodies` bodies.
-    pub(super) fn create(out: &Path, bodies: usize) -> Result<Logs, RunError> {
+    /// New logs in `out` for `case`.
+    pub(super) fn create(out: &Path, case: &Case) -> Result<Logs, RunError> {
+        let bodies = case.bodies.len();
+        let probes = &case.output.surface_probes;
         Ok(Logs {
             steps: create_log(&out.join("steps.csv"), &header_of::<StepRow>().at(out)?)?,
             timings: create_log(&out.join("timings.csv"), &header_of::<TimingRow>().at(out)?)?,
             forces: (bodies > 0)
                 .then(|| create_log(&out.join("forces.csv"), &forces_columns(bodies)))
                 .transpose()?,
+            surface: (!probes.is_empty())
+                .then(|| create_log(&out.join("surface.csv"), &surface_columns(probes)))
+                .transpose()?,
         })
+    }
+
+    /// The row of `surface.csv` for the state of `sim`, when the case has probes.
+    fn record_surface(&mut self, sim: &Simulation) -> Result<(), RunError> {
+        let Some(log) = &mut self.surface else {
+            return Ok(());
+        };
+        let mut row = vec![sim.t];
+        let probes = &sim.case.output.surface_probes;
+        row.extend(surface::surface_heights(&sim.particles, &sim.period, probes));
+        log.row(&row).at(log.path())
     }
 
     /// Log step `st` of `sim` (whose state is the one after it): its rows of `steps.csv`
@@ -374,6 +461,7 @@ impl Logs {
             .at(steps.path())?;
         let timings = &mut self.timings;
         timings.record(&TimingRow::new(st)).at(timings.path())?;
+        self.record_surface(sim)?;
         let Some(log) = &mut self.forces else {
             return Ok(None);
         };
@@ -386,7 +474,8 @@ impl Logs {
     /// returned.
     pub(super) fn sync(&self) -> Result<(), RunError> {
         let mut result = Ok(());
-        for log in [&self.steps, &self.timings].into_iter().chain(&self.forces) {
+        let optional = self.forces.iter().chain(&self.surface);
+        for log in [&self.steps, &self.timings].into_iter().chain(optional) {
             let synced = log.sync().at(log.path());
             result = result.and(synced);
         }

@@ -3,8 +3,8 @@
 
 use super::error::{IoContext, RunError};
 use super::outputs::{
-    create_log, forces_columns, next_frame_after, remove_frames_from, remove_if_present, Frames,
-    Logs, StepRow, TimingRow,
+    create_log, forces_columns, next_frame_after, remove_frames_from, remove_if_present,
+    remove_numbered_from, surface_columns, Frames, Logs, StepRow, TimingRow, VORTICITY_DIR,
 };
 use super::{Carried, Run, RunOptions, RunSummary, Totals};
 use crate::checkpoint::{self, RunState};
@@ -170,11 +170,13 @@ pub fn resume_run(opts: &RunOptions) -> Result<RunSummary, RunError> {
         "case.resolved.toml",
         "steps.csv",
         "timings.csv",
+        "surface.csv",
+        "vorticity.pvd",
     ] {
         let path = out.join(name);
         remove_stale_temp_files(&path).at(&path)?;
     }
-    let frames = resume_frames(out, &state)?;
+    let frames = resume_frames(out, &case, &state)?;
     // A summary of an earlier segment would describe a state that no longer is.
     remove_if_present(&out.join("summary.json"))?;
 
@@ -269,6 +271,42 @@ fn resume_logs(
             Some(create_log(&path, &forces_columns(bodies))?)
         }
     };
+    let probes = &case.output.surface_probes;
+    let surface = if probes.is_empty() {
+        None
+    } else {
+        let path = out.join("surface.csv");
+        let columns = surface_columns(probes);
+        let continued = if path.is_file() {
+            CsvLog::append_up_to(&path, &columns, 0, state.t).and_then(|log| {
+                let logged = last_logged(&path)?;
+                if logged == (step > 0).then_some(state.t) {
+                    Ok(Some(log))
+                } else {
+                    Ok(None)
+                }
+            })
+        } else {
+            Ok(None)
+        };
+        match continued {
+            Ok(Some(log)) => Some(log),
+            other => {
+                // Probes added or moved on resume, or a log that stops short: an output
+                // of the case's [output], which may change on resume, so it starts afresh.
+                let why = match other {
+                    Err(e) => e.to_string(),
+                    _ => "missing, or it does not reach the checkpoint".to_string(),
+                };
+                log::warn!(
+                    "`{}`: {why}; starting it afresh (the surface statistics in summary.json \
+                     will cover only the steps from here)",
+                    path.display()
+                );
+                Some(create_log(&path, &columns)?)
+            }
+        }
+    };
     let timings_csv = out.join("timings.csv");
     let columns = header_of::<TimingRow>().at(out)?;
     let timings = match CsvLog::append_up_to(&timings_csv, &columns, 0, step as f64) {
@@ -283,12 +321,13 @@ fn resume_logs(
         steps,
         timings,
         forces,
+        surface,
     })
 }
 
 /// The frames of the run in `out`, cut back to those the checkpoint `state` lists, and
 /// its `frames.pvd` rewritten to list them.
-fn resume_frames(out: &Path, state: &RunState) -> Result<Frames, RunError> {
+fn resume_frames(out: &Path, case: &Case, state: &RunState) -> Result<Frames, RunError> {
     let frames_dir = out.join("frames");
     fs::create_dir_all(&frames_dir).at(&frames_dir)?;
     for (_, file) in &state.frames {
@@ -301,11 +340,16 @@ fn resume_frames(out: &Path, state: &RunState) -> Result<Frames, RunError> {
         }
     }
     remove_frames_from(&frames_dir, state.frames.len())?;
+    remove_numbered_from(&out.join(VORTICITY_DIR), "vti", state.frames.len())?;
     let frames = Frames::resumed(
         out,
+        case,
         state.frames.clone(),
         state.frames_last_step.map(|s| s as usize),
     );
     frames.pvd.write().at(frames.pvd.path())?;
+    if let Some((_, pvd)) = &frames.vorticity {
+        pvd.write().at(pvd.path())?;
+    }
     Ok(frames)
 }

@@ -103,11 +103,115 @@ pub struct RunSummary {
     /// itself).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub force_pressure: Option<String>,
+    /// With `[output] surface_probes` only: `surface_frequency` and `surface_probes`
+    /// ([`SurfaceMeasures`]); absent otherwise.
+    #[serde(flatten, default, skip_serializing_if = "Option::is_none")]
+    pub surface: Option<SurfaceMeasures>,
     /// The binary that ran (version, commit, dirty flag), the hash of the resolved case,
     /// backend and threads ([`Provenance`]); `null` in summaries written before it was
     /// recorded. Like the wall-clock fields, it differs between builds by design.
     #[serde(default)]
     pub provenance: Option<Provenance>,
+}
+
+/// The free-surface elevation statistics of `summary.json`, from `surface.csv` as written
+/// (so a resumed run gives the same numbers), over the last half (by time) of the record,
+/// the window of the force statistics.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SurfaceMeasures {
+    /// The spectral peak of the first probe's elevation (`analysis::peak_frequency`, the
+    /// lift's analysis): the paper's f_xi (Fig. 28) when the first probe is placed where
+    /// the paper reads it; `null` for a steady surface (amplitude below
+    /// [`SURFACE_STEADY`]) or too few cycles.
+    pub surface_frequency: Option<f64>,
+    /// Each probe in the order of `surface_probes`.
+    pub surface_probes: Vec<ProbeStats>,
+}
+
+/// One probe's statistics over the window of [`SurfaceMeasures`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ProbeStats {
+    pub x: f64,
+    /// Time-averaged surface height (`null` when the probe read no water in the window).
+    pub mean: Option<f64>,
+    /// Half the peak-to-peak range of the height.
+    pub amplitude: Option<f64>,
+    /// Its spectral peak; `null` as for `surface_frequency`.
+    pub frequency: Option<f64>,
+}
+
+/// Elevation amplitude below which the surface is taken as steady, in the case's length
+/// unit (D): the lift's [`analysis::STEADY`] in the same role. A still surface read by the
+/// probes moves by far less (the kernel sum changes smoothly with the particles).
+pub const SURFACE_STEADY: f64 = 1e-3;
+
+/// [`SurfaceMeasures`] of a `surface.csv` record of probes at `probes`: rows (t, heights);
+/// samples where a probe read NaN are left out of its statistics.
+pub fn surface_measures(probes: &[f64], rows: &[Vec<f64>]) -> SurfaceMeasures {
+    let t: Vec<f64> = rows.iter().map(|r| r[0]).collect();
+    let stats: Vec<ProbeStats> = probes
+        .iter()
+        .enumerate()
+        .map(|(k, &x)| {
+            let none = ProbeStats {
+                x,
+                mean: None,
+                amplitude: None,
+                frequency: None,
+            };
+            let Some(&t1) = t.last() else { return none };
+            let t0 = t1 - 0.5 * (t1 - t[0]);
+            let (ts, vs): (Vec<f64>, Vec<f64>) = rows
+                .iter()
+                .filter(|r| r[0] >= t0 && r.get(k + 1).is_some_and(|v| v.is_finite()))
+                .map(|r| (r[0], r[k + 1]))
+                .unzip();
+            if ts.is_empty() {
+                return none;
+            }
+            let (lo, hi) = vs
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                    (a.min(v), b.max(v))
+                });
+            let amplitude = 0.5 * (hi - lo);
+            let frequency = if amplitude > SURFACE_STEADY && ts.len() > 2 {
+                analysis::peak_frequency(&ts, &vs).and_then(finite)
+            } else {
+                None
+            };
+            ProbeStats {
+                x,
+                mean: finite(analysis::time_mean(&ts, &vs)),
+                amplitude: finite(amplitude),
+                frequency,
+            }
+        })
+        .collect();
+    SurfaceMeasures {
+        surface_frequency: stats.first().and_then(|s| s.frequency),
+        surface_probes: stats,
+    }
+}
+
+/// The rows of `surface.csv` (header skipped), each (t, heights).
+fn read_surface_rows(path: &Path) -> io::Result<Vec<Vec<f64>>> {
+    let mut rdr = ::csv::ReaderBuilder::new()
+        .trim(::csv::Trim::All)
+        .from_path(path)
+        .map_err(io::Error::from)?;
+    let mut rows = Vec::new();
+    for (k, record) in rdr.records().enumerate() {
+        let record = record.map_err(io::Error::from)?;
+        let row: Result<Vec<f64>, _> = record.iter().map(str::parse::<f64>).collect();
+        rows.push(row.map_err(|e| {
+            io::Error::new(
+                io::ErrorKind::InvalidData,
+                format!("row {} is malformed: {e}", k + 1),
+            )
+        })?);
+    }
+    Ok(rows)
 }
 
 /// The body quantities of [`RunSummary`] (all `None` without bodies).
@@ -262,6 +366,7 @@ impl Run<'_> {
             separation_angle_deg: body.separation_angle_deg,
             blockage: body.blockage,
             force_pressure: sim.force_pressure(),
+            surface: self.surface_measures(),
             provenance: Some(Provenance::of_this_build(
                 &resolved_toml(&sim.case),
                 &sim.backend_info(),
@@ -289,6 +394,22 @@ impl Run<'_> {
         m
     }
 
+    /// The elevation statistics of `surface.csv` as written; `None` without probes (and,
+    /// with a warning, when the log cannot be read back).
+    fn surface_measures(&self) -> Option<SurfaceMeasures> {
+        let log = self.logs.surface.as_ref()?;
+        match read_surface_rows(log.path()) {
+            Ok(rows) => Some(surface_measures(&self.sim.case.output.surface_probes, &rows)),
+            Err(e) => {
+                log::warn!(
+                    "cannot read `{}` back for the surface statistics: {e}",
+                    log.path().display()
+                );
+                None
+            }
+        }
+    }
+
     pub(super) fn write_summary(&self, s: &RunSummary) -> Result<(), RunError> {
         let path = self.out.join("summary.json");
         write_json_atomic(&path, s).at(&path)
@@ -300,6 +421,38 @@ mod tests {
     use super::*;
     use crate::io::CsvLog;
     use std::fs;
+
+    /// The probe statistics: a sine of amplitude 0.02 and frequency 0.25 about 1.5 is
+    /// found (frequency to 0.5%, the lift analysis' own tolerance on ~20 cycles; mean and
+    /// amplitude to 1% of the amplitude, the sampling); a still probe has no frequency; a
+    /// probe that only reads NaN has nothing; only the last half is used (a start-up
+    /// transient in the first half changes nothing); the first probe's frequency is
+    /// `surface_frequency`; the JSON has both keys, and a summary without probes neither.
+    #[test]
+    fn surface_statistics() {
+        let rows: Vec<Vec<f64>> = (0..4000)
+            .map(|k| {
+                let t = k as f64 * 0.04;
+                let wave = 1.5 + 0.02 * (2.0 * std::f64::consts::PI * 0.25 * t).sin();
+                let start = if t < 60.0 { 0.3 } else { 0.0 };
+                vec![t, wave + start, 1.2, f64::NAN]
+            })
+            .collect();
+        let m = surface_measures(&[3.0, 5.0, 7.0], &rows);
+        let p = &m.surface_probes;
+        assert_eq!(p.len(), 3);
+        let f = p[0].frequency.unwrap();
+        assert!((f - 0.25).abs() < 0.005 * 0.25, "{f}");
+        assert!((p[0].mean.unwrap() - 1.5).abs() < 2e-4, "{:?}", p[0].mean);
+        assert!((p[0].amplitude.unwrap() - 0.02).abs() < 2e-4);
+        assert_eq!(m.surface_frequency, Some(f));
+        // A constant averages to itself to rounding.
+        assert!((p[1].mean.unwrap() - 1.2).abs() < 1e-12);
+        assert_eq!((p[1].amplitude, p[1].frequency), (Some(0.0), None));
+        assert_eq!((p[2].x, p[2].mean, p[2].frequency), (7.0, None, None));
+        let json = serde_json::to_value(&m).unwrap();
+        assert!(json.get("surface_frequency").is_some() && json.get("surface_probes").is_some());
+    }
 
     /// `forces.csv` reads back as (t, cd, cl) of the first body, found by column name; a
     /// malformed row is an error, and the statistics of an unreadable file are empty.
