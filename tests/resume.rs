@@ -436,6 +436,58 @@ fn unstable_case_is_diagnosed_and_keeps_its_last_good_checkpoint() {
     fs::remove_dir_all(&dir).unwrap();
 }
 
+/// The tiny tank with the outputs of issue 11 item 6: two surface probes (`surface.csv`),
+/// a vorticity grid with every frame and snapshot pictures at t = 0 and 0.5.
+fn tiny_with_probes() -> String {
+    tiny().replace(
+        "[output]\n",
+        "[output]\nsurface_probes = [0.15, 0.3]\n\
+         vorticity_grid = { x = [0.0, 0.6], y = [0.0, 0.5], spacing = 0.05 }\n\
+         snapshot_times = [0.0, 0.5]\n",
+    )
+}
+
+/// The probes, vorticity grids and snapshots survive a SIGKILL and resume: `surface.csv`
+/// (cut back to the checkpoint and appended), `vorticity/*.vti`, `vorticity.pvd` and the
+/// snapshot pictures come out byte for byte as from the uninterrupted run, and the
+/// summary's surface statistics too. The still tank's surface reads its still-water
+/// level, 0.4, to 1% of dx at the start.
+#[test]
+fn probes_and_vorticity_resume_bit_identically() {
+    let dir = temp_dir("probes");
+    let case = case_file(&dir, "tiny.toml", &tiny_with_probes());
+    let reference = dir.join("reference");
+    assert_exit(
+        &isph(&["run", arg(&case), "--out", arg(&reference), "-q"]),
+        0,
+    );
+    let (header, rows_) = read_csv(&reference.join("surface.csv"));
+    assert_eq!(header, ["t", "eta_x0.15", "eta_x0.3"]);
+    assert_eq!(rows_.len(), rows(&reference));
+    assert!((rows_[0][1] - 0.4).abs() < 0.01 * 0.05, "{:?}", rows_[0]);
+    for name in ["vorticity.pvd", "vorticity/000000.vti", "snapshots/t-0.svg"] {
+        assert!(reference.join(name).is_file(), "{name}");
+    }
+    assert!(reference.join("snapshots/t-0.5.png").is_file());
+    let summary = summary_without_wall_clock(&reference);
+    assert_eq!(summary["surface_probes"].as_array().unwrap().len(), 2);
+    assert!(summary.get("surface_frequency").is_some(), "{summary}");
+
+    let out = dir.join("run");
+    let mut child = spawn_slow(&case, &out);
+    wait_for(
+        &out.join("checkpoints").join("step-00000030.ckpt"),
+        &mut child,
+    );
+    std::thread::sleep(Duration::from_millis(60));
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(!out.join("summary.json").exists(), "killed mid-way");
+    assert_exit(&isph(&["run", "--resume", arg(&out), "-q"]), 0);
+    assert_same_outputs(&reference, &out);
+    fs::remove_dir_all(&dir).unwrap();
+}
+
 /// A small channel past a cylinder: inlet (particle melting and recycling), outlet
 /// buffer, periodic sides, forces on the body; about 1000 particles, 48 steps.
 fn channel() -> String {

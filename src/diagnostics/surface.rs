@@ -180,9 +180,8 @@ mod tests {
 
     /// A gentle wave (amplitude 0.05, wavelength 2) is followed: the error falls with dx
     /// (smoothing over the support, O(h^2 eta''), and the edge quadrature error, 0.5% of
-    /// dx) and is below 1% of the amplitude at dx 0.02 (eta'' = 0.05 pi^2 = 0.49, so
-    /// h^2 eta'' / 2 = 8e-5, plus 1e-4 of quadrature: 3.6e-4 of the amplitude's 5e-2;
-    /// measured 1.6e-4).
+    /// dx) and is below 1% of the amplitude at dx 0.02 (eta'' = 0.05 pi^2 = 0.49, h =
+    /// 0.026, so h^2 eta'' / 2 = 1.7e-4, 0.33% of the amplitude; measured 1.6e-4).
     #[test]
     fn a_wave_is_followed() {
         let none = Periodicity::none();

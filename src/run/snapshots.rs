@@ -6,8 +6,9 @@
 //! - the vorticity omega on the grid ([`vorticity::on_grid`]) as contour lines at
 //!   omega = +-0.5, +-1, ..., +-5 ([`LEVELS`], in U/D), positive (anticlockwise) red, negative
 //!   blue, solid, drawn only in the water (all four corners of a grid cell with phi >= 1/2);
-//! - the free surface as the phi = 1/2 contour of the same grid, in black: the line the
-//!   elevation probes read ([`crate::diagnostics::surface`]);
+//! - the water's edge as the phi = 1/2 contour of the same grid, in black: the free
+//!   surface the elevation probes read ([`crate::diagnostics::surface`]), and beside the
+//!   bed and the body, whose particles are not water, their outlines;
 //! - each circular body as its outline.
 //!
 //! The contours are traced here by marching squares ([`contour_segments`]): plotters draws
