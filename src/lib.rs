@@ -29,4 +29,5 @@ pub mod zones;
 pub mod testing;
 pub mod validate;
 pub mod validate_dam_break;
+pub mod validate_table1;
 pub mod verify;

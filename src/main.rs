@@ -101,6 +101,8 @@ const VALIDATE_EXAMPLES: &str = "Examples:
                                                 # from the repository root)
   isph validate dam-break                       # dx = 0.02 and 0.01 to t = 8 -> paper/dam-break/
   isph validate dam-break --dx 0.05 --dx 0.04 --t-end 1 --out /tmp/db   # a quick look
+  isph validate table1                          # dx = 0.08, 0.06, 0.04 to t = 100 -> paper/table1/
+  isph validate table1 --dx 0.25 --t-end 2 --out /tmp/t1   # a smoke run, about a minute
 
 Studies:
   cylinder-steady   steady flow past a cylinder at Re = 34 and 40 (paper section 3.2):
@@ -108,7 +110,10 @@ Studies:
                     the literature bands and the finite-volume reference
                     (validation/reference/, built in)
   dam-break         collapse of a water column 1 wide and 2 high (Re 4.27e4): front,
-                    column height, volume and pictures against Martin & Moyce (1952)";
+                    column height, volume and pictures against Martin & Moyce (1952)
+  table1            a cylinder below a free surface at Re 180, Fr 0.3, H/D 1 (the paper's
+                    Table 1): mean Cl and Cd per dx against Reichl (2001) and the paper,
+                    the free surface at a lift peak and trough, wall time per case";
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 enum Study {
@@ -116,18 +121,20 @@ enum Study {
     CylinderSteady,
     /// Collapse of a water column (dam break) against Martin & Moyce (1952).
     DamBreak,
+    /// The paper's Table 1: a cylinder below a free surface, against Reichl (2001).
+    Table1,
 }
 
 #[derive(Debug, Args)]
 struct ValidateArgs {
     /// Which study.
     study: Study,
-    /// Particle spacing dx/D [default: 0.1]; dam-break: repeatable or comma-separated,
-    /// one run each [default: 0.02, 0.01].
+    /// Particle spacing dx/D [default: 0.1]; dam-break and table1: repeatable or
+    /// comma-separated, one run each [default: 0.02, 0.01; table1: 0.08, 0.06, 0.04].
     #[arg(long, value_delimiter = ',')]
     dx: Vec<f64>,
     /// Longest simulated time [default: 60, each run stopping earlier once its drag is
-    /// steady; dam-break: 8].
+    /// steady; dam-break: 8; table1: 100].
     #[arg(long)]
     t_end: Option<f64>,
     /// Report directory [default: paper/<study>].
@@ -219,6 +226,9 @@ fn main() -> ExitCode {
 fn validate(args: ValidateArgs) -> ExitCode {
     if let Study::DamBreak = args.study {
         return validate_dam_break(args);
+    }
+    if let Study::Table1 = args.study {
+        return validate_table1(args);
     }
     let dx = match args.dx.as_slice() {
         [] => 0.1,
@@ -381,6 +391,77 @@ fn validate_dam_break(args: ValidateArgs) -> ExitCode {
     match done {
         Ok(runs) => {
             for c in db::criteria(&runs, &db::reference()[0]) {
+                println!(
+                    "{} {}: {}",
+                    if c.pass { "PASS" } else { "FAIL" },
+                    c.name,
+                    c.value
+                );
+            }
+            println!("report: {}", out.join("report.md").display());
+            if runs.iter().any(|r| r.failure.is_some()) {
+                ExitCode::from(3)
+            } else {
+                ExitCode::SUCCESS
+            }
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(3)
+        }
+    }
+}
+
+/// `isph validate table1`: run (or with --report-only redraw) and write the report; exit 3
+/// when a run stopped early (the report is written all the same).
+fn validate_table1(args: ValidateArgs) -> ExitCode {
+    use isph::validate_table1 as t1;
+    for (name, given) in [
+        ("--height", args.height.is_some()),
+        ("--cfl", args.cfl.is_some()),
+        ("--upstream", args.upstream.is_some()),
+        ("--downstream", args.downstream.is_some()),
+        ("--compare", !args.compare.is_empty()),
+        ("--reference", args.reference.is_some()),
+        ("--laplacian", args.laplacian.is_some()),
+    ] {
+        if given {
+            eprintln!("error: `{name}` is an option of cylinder-steady, not of table1");
+            return ExitCode::from(2);
+        }
+    }
+    let dx = if args.dx.is_empty() {
+        t1::DEFAULT_DX.to_vec()
+    } else {
+        args.dx.clone()
+    };
+    for &d in &dx {
+        if !(d > 0.0 && d <= 0.25) {
+            eprintln!(
+                "error: `--dx` = {d}: must be in (0, 0.25] (particle spacing in diameters; at least 4 across the cylinder)"
+            );
+            return ExitCode::from(2);
+        }
+    }
+    let t_end = args.t_end.unwrap_or(t1::DEFAULT_T_END);
+    if !(t_end > 0.0 && t_end.is_finite()) {
+        eprintln!("error: `--t-end` = {t_end}: must be a positive number");
+        return ExitCode::from(2);
+    }
+    let out = args.out.unwrap_or_else(|| PathBuf::from("paper/table1"));
+    let done = if args.report_only {
+        t1::report_only(&out)
+    } else {
+        t1::table1(&t1::Options {
+            dx,
+            t_end,
+            out: out.clone(),
+            quiet: args.quiet,
+        })
+    };
+    match done {
+        Ok(runs) => {
+            for c in t1::criteria(&runs, &t1::reference()) {
                 println!(
                     "{} {}: {}",
                     if c.pass { "PASS" } else { "FAIL" },

@@ -527,6 +527,48 @@ fn each_check_names_its_key() {
         ),
         (
             "t_end = 1.0\n",
+            "t_end = 1.0\n[output]\nsurface_probes = [0.5, 1.5]\n",
+            "output.surface_probes[1]",
+            Some(21),
+        ),
+        (
+            "t_end = 1.0\n",
+            "t_end = 1.0\n[output]\nsurface_probes = [0.5, 0.5]\n",
+            "output.surface_probes[1]",
+            Some(21),
+        ),
+        (
+            "t_end = 1.0\n",
+            "t_end = 1.0\n[output]\nvorticity_grid = { x = [0.0, 1.0], y = [0.0, 1.0], spacing = 0.0 }\n",
+            "output.vorticity_grid.spacing",
+            Some(21),
+        ),
+        (
+            "t_end = 1.0\n",
+            "t_end = 1.0\n[output]\nvorticity_grid = { x = [0.0, 1.0], y = [0.0, 1.0], spacing = 1e-4 }\n",
+            "output.vorticity_grid.spacing",
+            Some(21),
+        ),
+        (
+            "t_end = 1.0\n",
+            "t_end = 1.0\n[output]\nvorticity_grid = { x = [1.0, 0.0], y = [0.0, 1.0], spacing = 0.1 }\n",
+            "output.vorticity_grid.x",
+            Some(21),
+        ),
+        (
+            "t_end = 1.0\n",
+            "t_end = 1.0\n[output]\nsnapshot_times = [1.0]\n",
+            "output.snapshot_times",
+            Some(21),
+        ),
+        (
+            "t_end = 1.0\n",
+            "t_end = 1.0\n[output]\nsnapshot_times = [-1.0]\n",
+            "output.snapshot_times[0]",
+            Some(21),
+        ),
+        (
+            "t_end = 1.0\n",
             "t_end = 1.0\n[checkpoint]\nevery_steps = -1\n",
             "checkpoint.every_steps",
             Some(21),

@@ -1143,7 +1143,8 @@ impl Checker<'_, '_> {
                 "output.vorticity_grid.spacing",
                 "must be a positive distance between grid points",
             )?;
-            let points = ((g.x[1] - g.x[0]) / g.spacing + 1.0) * ((g.y[1] - g.y[0]) / g.spacing + 1.0);
+            let points =
+                ((g.x[1] - g.x[0]) / g.spacing + 1.0) * ((g.y[1] - g.y[0]) / g.spacing + 1.0);
             self.ensure(
                 points <= crate::config::VorticityGrid::MAX_POINTS,
                 "output.vorticity_grid.spacing",

@@ -182,7 +182,10 @@ mod tests {
         assert_eq!(g.omega.len(), lat.nx * lat.ny);
         assert_eq!((lat.nx, lat.ny), (41, 21));
         for (&w, &m) in g.omega.iter().zip(&g.phi) {
-            assert!(m > 0.0, "every point of the grid is within reach of the fluid");
+            assert!(
+                m > 0.0,
+                "every point of the grid is within reach of the fluid"
+            );
             assert!((w - 2.0 * omega).abs() < 1e-9 * omega, "{w}");
         }
         let gamma = 1.9;
@@ -222,7 +225,11 @@ mod tests {
             for i in 0..lat.nx {
                 let [_, y] = lat.point(i, j);
                 let w = g.omega[j * lat.nx + i];
-                assert!((w - a * y).abs() < 1e-9, "({i}, {j}): {w} against {}", a * y);
+                assert!(
+                    (w - a * y).abs() < 1e-9,
+                    "({i}, {j}): {w} against {}",
+                    a * y
+                );
             }
         }
     }

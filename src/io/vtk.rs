@@ -254,7 +254,9 @@ pub fn render_vti(
     }
     for (i, (name, v)) in fields.iter().enumerate() {
         if name.is_empty() || fields[..i].iter().any(|(m, _)| m == name) {
-            return Err(invalid(format!("render_vti: bad or duplicate name {name:?}")));
+            return Err(invalid(format!(
+                "render_vti: bad or duplicate name {name:?}"
+            )));
         }
         if v.len() != n {
             return Err(invalid(format!(
@@ -804,8 +806,13 @@ mod tests {
     fn vti_round_trips_bit_for_bit() {
         let omega = [0.5, -1.0, f64::NAN, 2.0, 0.0, -0.0];
         let phi = [1.0, 0.9, 0.0, 0.5, 1.0 / 3.0, 1e-300];
-        let bytes = render_vti([-1.5, 0.25], 0.1, (3, 2), &[("omega", &omega), ("phi", &phi)])
-            .unwrap();
+        let bytes = render_vti(
+            [-1.5, 0.25],
+            0.1,
+            (3, 2),
+            &[("omega", &omega), ("phi", &phi)],
+        )
+        .unwrap();
         let root = parse_xml(std::str::from_utf8(&bytes).unwrap());
         assert_eq!(root.attr("type"), Some("ImageData"));
         assert_eq!(root.attr("header_type"), Some("UInt64"));

@@ -313,11 +313,12 @@ impl Frames {
             pvd: PvdWriter::new(out.join("frames.pvd")),
             count: 0,
             last_step: None,
-            vorticity: case
-                .output
-                .vorticity_grid
-                .as_ref()
-                .map(|g| (vorticity::Lattice::of(g), PvdWriter::new(out.join("vorticity.pvd")))),
+            vorticity: case.output.vorticity_grid.as_ref().map(|g| {
+                (
+                    vorticity::Lattice::of(g),
+                    PvdWriter::new(out.join("vorticity.pvd")),
+                )
+            }),
         }
     }
 
@@ -443,7 +444,11 @@ impl Logs {
         };
         let mut row = vec![sim.t];
         let probes = &sim.case.output.surface_probes;
-        row.extend(surface::surface_heights(&sim.particles, &sim.period, probes));
+        row.extend(surface::surface_heights(
+            &sim.particles,
+            &sim.period,
+            probes,
+        ));
         log.row(&row).at(log.path())
     }
 

@@ -131,7 +131,8 @@ pub fn contour_segments(
             {
                 continue;
             }
-            let pos = [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)].map(|(a, b)| lat.point(a, b));
+            let pos =
+                [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)].map(|(a, b)| lat.point(a, b));
             let above = v.map(|x| x >= level);
             // The crossing on edge e (corners e and e + 1).
             let cross = |e: usize| {
@@ -175,8 +176,14 @@ struct Layout {
 impl Layout {
     fn new(field: &GridField) -> Layout {
         let lat = &field.lattice;
-        let x = (lat.origin[0], lat.point(lat.nx - 1, 0)[0].max(lat.origin[0] + 1e-12));
-        let y = (lat.origin[1], lat.point(0, lat.ny - 1)[1].max(lat.origin[1] + 1e-12));
+        let x = (
+            lat.origin[0],
+            lat.point(lat.nx - 1, 0)[0].max(lat.origin[0] + 1e-12),
+        );
+        let y = (
+            lat.origin[1],
+            lat.point(0, lat.ny - 1)[1].max(lat.origin[1] + 1e-12),
+        );
         let plot_w = (WIDTH - 2 * MARGIN - Y_AREA) as f64;
         let scale = (plot_w / (x.1 - x.0)).min(MAX_PLOT_HEIGHT / (y.1 - y.0));
         // Centre the rectangle in a plot area plot_w wide.
@@ -354,12 +361,18 @@ mod tests {
         let mut length = 0.0;
         for s in &segs {
             for &(x, y) in s {
-                assert!(((x * x + y * y).sqrt() - r).abs() < 1e-3 * r * 2.0, "({x}, {y})");
+                assert!(
+                    ((x * x + y * y).sqrt() - r).abs() < 1e-3 * r * 2.0,
+                    "({x}, {y})"
+                );
             }
             length += ((s[1].0 - s[0].0).powi(2) + (s[1].1 - s[0].1).powi(2)).sqrt();
         }
         let circ = 2.0 * std::f64::consts::PI * r;
-        assert!((length - circ).abs() < 5e-3 * circ, "{length} against {circ}");
+        assert!(
+            (length - circ).abs() < 5e-3 * circ,
+            "{length} against {circ}"
+        );
         // A mask that excludes everything, and NaN corners, leave nothing.
         assert!(contour_segments(&g, &g.omega, 0.5, Some(&|_| false)).is_empty());
         let nan = field(5, 5, |_, _| f64::NAN);
@@ -395,7 +408,10 @@ mod tests {
         let (svg, png) = render(&g, &bodies, 12.5).unwrap();
         assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
         assert!(svg.contains("t = 12.50"));
-        assert!(svg.contains("#C81E1E") && svg.contains("#1E3CC8"), "both signs drawn");
+        assert!(
+            svg.contains("#C81E1E") && svg.contains("#1E3CC8"),
+            "both signs drawn"
+        );
         assert_eq!(render(&g, &bodies, 12.5).unwrap().0, svg);
     }
 

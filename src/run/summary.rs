@@ -399,7 +399,10 @@ impl Run<'_> {
     fn surface_measures(&self) -> Option<SurfaceMeasures> {
         let log = self.logs.surface.as_ref()?;
         match read_surface_rows(log.path()) {
-            Ok(rows) => Some(surface_measures(&self.sim.case.output.surface_probes, &rows)),
+            Ok(rows) => Some(surface_measures(
+                &self.sim.case.output.surface_probes,
+                &rows,
+            )),
             Err(e) => {
                 log::warn!(
                     "cannot read `{}` back for the surface statistics: {e}",
