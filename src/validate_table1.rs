@@ -17,7 +17,7 @@
 
 use crate::config::{parse_case, Case};
 use crate::io::atomic::{write_atomic, write_json_atomic};
-use crate::plot::{markdown_figure, Plot, Series, Style, PALETTE};
+use crate::plot::{markdown_figure, Plot, Series as Curve, Style, PALETTE};
 use crate::provenance::Provenance;
 use crate::run::{run_case, RunError, RunOptions, RunStatus, RunSummary};
 use crate::validate::fmt_opt;
@@ -123,9 +123,16 @@ pub fn case(dx: f64, t_end: f64) -> Result<Case, String> {
     Ok(case)
 }
 
-/// Columns `t` and `cl` of a `forces.csv`, and the rows of a `surface.csv` with its
-/// probes' x (from the header `eta_x<X>`).
-fn read_series(dir: &Path) -> Result<(Vec<[f64; 2]>, Vec<f64>, Vec<Vec<f64>>), String> {
+/// What a run's logs give the study: `forces.csv`'s (t, cl) rows, the probes' x (from
+/// `surface.csv`'s header `eta_x<X>`) and `surface.csv`'s rows.
+struct Series {
+    forces: Vec<[f64; 2]>,
+    xs: Vec<f64>,
+    surface: Vec<Vec<f64>>,
+}
+
+/// The [`Series`] of the run in `dir`.
+fn read_series(dir: &Path) -> Result<Series, String> {
     let read = |name: &str| -> Result<(Vec<String>, Vec<Vec<f64>>), String> {
         let path = dir.join(name);
         let mut rdr = ::csv::ReaderBuilder::new()
@@ -161,7 +168,11 @@ fn read_series(dir: &Path) -> Result<(Vec<[f64; 2]>, Vec<f64>, Vec<Vec<f64>>), S
                 .ok_or_else(|| format!("surface.csv: column `{c}` is not `eta_x<X>`"))
         })
         .collect();
-    Ok((forces, xs?, srows))
+    Ok(Series {
+        forces,
+        xs: xs?,
+        surface: srows,
+    })
 }
 
 /// The profiles at the largest and smallest Cl over the last half (by time) of the
@@ -230,8 +241,8 @@ pub fn run_one(dx: f64, opts: &Options) -> Result<Run, String> {
             }
         }
     };
-    let (forces, xs, surface) = read_series(&out)?;
-    let (peak, trough) = lift_extreme_profiles(&forces, &xs, &surface, still_water);
+    let logs = read_series(&out)?;
+    let (peak, trough) = lift_extreme_profiles(&logs.forces, &logs.xs, &logs.surface, still_water);
     Ok(Run {
         dx,
         dir,
@@ -498,12 +509,12 @@ fn write_figures(runs: &[Run], out: &Path) -> std::io::Result<Vec<(String, Strin
     else {
         return Ok(Vec::new());
     };
-    let series: Vec<Series> = [(&run.peak, "lift peak"), (&run.trough, "lift trough")]
+    let series: Vec<Curve> = [(&run.peak, "lift peak"), (&run.trough, "lift trough")]
         .iter()
         .enumerate()
         .filter_map(|(k, (p, what))| {
             let p = p.as_ref()?;
-            Some(Series::new(
+            Some(Curve::new(
                 format!("{what}, t = {:.2}, Cl = {:.3}", p.t, p.cl),
                 p.x.iter().copied().zip(p.eta.iter().copied()).collect(),
                 Style::LineMarkers,

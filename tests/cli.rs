@@ -826,6 +826,34 @@ fn dam_break_bad_options_exit_2_writing_nothing() {
     fs::remove_dir_all(&dir).unwrap();
 }
 
+/// `isph validate table1`: bad options exit 2 before anything is written; a
+/// cylinder-steady option is refused. (The study itself is long: its report writer is
+/// tested on synthetic results in `validate_table1`.)
+#[test]
+fn table1_bad_options_exit_2_writing_nothing() {
+    let dir = temp_dir("table1-bad");
+    let out = dir.join("report");
+    for (flag, value, allowed) in [
+        ("--dx", "0.5", "must be in (0, 0.25]"),
+        ("--t-end", "0", "must be a positive number"),
+        (
+            "--height",
+            "10",
+            "is an option of cylinder-steady, not of table1",
+        ),
+    ] {
+        let o = isph(
+            &["validate", "table1", flag, value, "--out", arg(&out)],
+            &dir,
+        );
+        assert_exit(&o, 2);
+        let err = stderr(&o);
+        assert!(err.contains(allowed), "{err}");
+        assert!(!out.exists(), "nothing written for a bad option");
+    }
+    fs::remove_dir_all(&dir).unwrap();
+}
+
 /// `--backend`: `auto` runs on the CPU while the GPU backend is incomplete and the log
 /// says why; `gpu` exits 2 before writing anything, saying either that no adapter with
 /// f64 shaders exists or which stage is not yet on the GPU; a bad name is refused by
