@@ -51,7 +51,8 @@ fn is_singular(m: [f64; 3]) -> bool {
     det.is_nan() || det <= SINGULAR * tr * tr
 }
 
-fn inv_sym(m: [f64; 3]) -> [f64; 3] {
+/// G = M^-1 of a symmetric 2x2 matrix [m11, m12, m22]; where M is singular, (2/tr M) I.
+pub fn inv_sym(m: [f64; 3]) -> [f64; 3] {
     let det = m[0] * m[2] - m[1] * m[1];
     let tr = m[0] + m[2];
     if is_singular(m) {

@@ -39,6 +39,18 @@ impl Kind {
         matches!(self, Kind::InletBoundary | Kind::InletDummy)
     }
 
+    /// A particle of the flow: fluid, or an inlet or outlet particle, the flow
+    /// continued into the open boundaries' lanes and buffer (section 2.3). A wall that
+    /// sees one is wet: under the inlet lanes and the outlet buffer the bed carries the
+    /// pressure of the water above it, as it does under the fluid.
+    #[inline]
+    pub fn is_flow(self) -> bool {
+        matches!(
+            self,
+            Kind::Fluid | Kind::InletBoundary | Kind::InletDummy | Kind::Outlet
+        )
+    }
+
     /// A dummy: its pressure comes from the particle it is linked to.
     #[inline]
     pub fn is_dummy(self) -> bool {

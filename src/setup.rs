@@ -257,8 +257,12 @@ fn add_walls(case: &Case, pr: &Params, p: &mut Particles) {
         });
     }
     let mut corner_dummies = Vec::new();
+    let beyond = outlet_lattice_end(case, pr);
     for w in &walls {
         let n_along = ((w.hi - w.lo) / dx).round() as isize;
+        // The boundary particle of each column (by a - a0), for the bed beyond the
+        // outlet buffer's end, whose columns are the mirror images of those before it.
+        let mut column_boundary: Vec<usize> = Vec::new();
         let (a0, a1) = (
             if w.lo_corner {
                 -((ext / dx).round() as isize)
@@ -275,6 +279,12 @@ fn add_walls(case: &Case, pr: &Params, p: &mut Particles) {
             let s = w.lo + (a as f64 + 0.5) * dx;
             let in_range = a >= 0 && a < n_along;
             let mut boundary = usize::MAX;
+            // Beyond the outlet buffer's end: dummies of the mirror column's boundary
+            // particle (`outlet_lattice_end`).
+            let mirror = beyond.filter(|&x_w| w.horizontal && s > x_w).map(|x_w| {
+                let am = ((2.0 * x_w - w.lo) / dx - 0.5).round() as isize - a;
+                column_boundary[(am - a0) as usize]
+            });
             for k in 0..=layers {
                 let off = (k as f64 + 0.5) * dx;
                 let (x, y) = if w.horizontal {
@@ -287,7 +297,7 @@ fn add_walls(case: &Case, pr: &Params, p: &mut Particles) {
                 let corner = k == 0
                     && w.horizontal
                     && ((a == n_along && w.hi_corner) || (a == -1 && w.lo_corner));
-                let kind = if k == 0 && in_range || corner {
+                let kind = if (k == 0 && in_range || corner) && mirror.is_none() {
                     Kind::Wall
                 } else {
                     Kind::WallDummy
@@ -302,7 +312,9 @@ fn add_walls(case: &Case, pr: &Params, p: &mut Particles) {
                     p.ny[i] = w.ny * std::f64::consts::FRAC_1_SQRT_2;
                     p.wall_dist[i] = off * std::f64::consts::SQRT_2;
                 }
-                if kind == Kind::Wall {
+                if let Some(b) = mirror {
+                    p.link[i] = b as u32;
+                } else if kind == Kind::Wall {
                     boundary = i;
                 } else if in_range {
                     p.link[i] = boundary as u32;
@@ -310,6 +322,7 @@ fn add_walls(case: &Case, pr: &Params, p: &mut Particles) {
                     corner_dummies.push(i);
                 }
             }
+            column_boundary.push(boundary);
         }
     }
     // Corner dummies: link to the nearest boundary particle and take its normal and
@@ -336,6 +349,26 @@ fn add_walls(case: &Case, pr: &Params, p: &mut Particles) {
         );
         p.wall_dist[i] = -((p.x[i] - wx) * p.nx[b] + (p.y[i] - wy) * p.ny[b]);
     }
+}
+
+/// The end of the outlet buffer's lattice (its last column is half a spacing before it),
+/// where the case has an outlet: beyond it the bed is the mirror image of the bed before
+/// it. The bed continues past the buffer so that the buffer keeps a full support, but
+/// no water stands on that part: its boundary particles saw only the buffer's last
+/// columns, and those beyond them none (dry: p = 0 under water 0.9 deep), and the rows
+/// of the bed there answered with a Rhie-Chow source of |div| = 3.6 in the first step
+/// of still water, which took 22% of the hydrostatic pressure off the buffer's bed in
+/// two steps and drained the channel through the outlet (issue 11: the rows traced in
+/// `cargo run --release --example channel_probe -- 2 0.02 0 0`). As dummies of the
+/// mirror column, the bed beyond the end continues the pressure of the bed before it
+/// with a zero gradient normal to the outlet, the outlet's own condition (section 2.3),
+/// the same continuation as the free-surface detection's (`free_surface::continued_beyond`).
+pub fn outlet_lattice_end(case: &Case, pr: &Params) -> Option<f64> {
+    let d = &case.domain;
+    (d.right == Side::Outlet).then(|| {
+        let len = case.outlet.buffer_supports * 4.0 * pr.h;
+        d.x[1] + (len / pr.dx).round() * pr.dx
+    })
 }
 
 /// x-extent of the bottom and top walls: the domain, plus the inlet lanes (with room for

@@ -42,6 +42,7 @@ fn detect_all(s: &mut Set) {
     let det = Detection {
         scan_radius: 1.0,
         eigenvalue_threshold: 0.75,
+        outlet_end: None,
     };
     detect(
         &mut s.p,
@@ -556,6 +557,7 @@ fn a_particle_with_a_small_eigenvalue_is_free_surface() {
     let det = Detection {
         scan_radius: 1.0,
         eigenvalue_threshold: 0.75,
+        outlet_end: None,
     };
     let mut normal = Vec::new();
     detect(&mut p, &lists, &geo, &det, &mut normal, &mut Vec::new());
@@ -612,6 +614,7 @@ fn a_droplet_against_a_wall_without_interior_neighbours_is_free_surface() {
     let det = Detection {
         scan_radius: 1.0,
         eigenvalue_threshold: 0.75,
+        outlet_end: None,
     };
     let mut normal = Vec::new();
     detect(&mut p, &lists, &geo, &det, &mut normal, &mut Vec::new());

@@ -171,16 +171,24 @@ fn absorption_layers_of_length_zero_change_nothing() {
     assert!(zero == none);
 }
 
-/// The layers act at the end of every step: after 20 steps the fluid within 0.2 of the
-/// inlet line (gamma >= 1 - 7e-4 for a layer 1 long) moves at most 1e-3 of the fastest
-/// fluid speed, and the free-surface particles within 0.1 of the outlet line (gamma >=
-/// 1 - 1.5e-3 for a layer 0.5 long) lie within 1e-3 dx of the outlet level: what a step
-/// moves them by (under dx) times 1 - gamma.
+/// The layers act at the end of every step: still water set moving at u = 0.1 (the
+/// inlet at rest), after 20 steps the fluid within 0.2 of the inlet line (gamma >= 1 -
+/// 7e-4 for a layer 1 long) moves at most 1e-3 of the fastest fluid speed, and the
+/// free-surface particles within 0.1 of the outlet line (gamma >= 1 - 1.5e-3 for a
+/// layer 0.5 long) lie within 1e-3 dx of the outlet level: what a step moves them by
+/// (under dx) times 1 - gamma. (Still water left at rest stays at rest to round-off
+/// since the open boundaries' bed is wet, fastest speed 3e-6: nothing to absorb.)
 #[test]
 fn absorption_layers_act_in_the_step() {
     let tables = "[inlet]\nvelocity = 0.0\nabsorption = { length = 1.0 }\n\
                   [outlet]\nabsorption = { length = 0.5 }\n";
     let mut sim = Simulation::new(parse_case(&still_channel(tables), "c.toml").unwrap());
+    let p = &mut sim.particles;
+    for i in 0..p.len() {
+        if p.kind[i] == Kind::Fluid {
+            p.u[i] = 0.1;
+        }
+    }
     for _ in 0..20 {
         sim.advance().unwrap();
     }
@@ -295,4 +303,112 @@ fn submerged_cylinder_in_still_water_has_no_lift_without_buoyancy() {
         fine.abs() < 0.25 * cl.abs(),
         "Cl {cl} at dx 0.1, {fine} at 0.05"
     );
+}
+
+/// Free-surface detection at the open boundaries (issue 11 item 4), in still water 1
+/// deep in the open channel at its start: the surface is the top particle row (0.95)
+/// and nothing else. The outer end of the outlet buffer is not air (the flow goes on
+/// beyond it: `free_surface::continued_beyond`); without that, every particle of its
+/// last column was free surface down to the bed. The inlet boundary particle of the top
+/// lane is on the surface and those below it are not; inlet and outlet particles on
+/// the surface hold p = 0 (section 2.3), those below the hydrostatic value.
+#[test]
+fn free_surface_at_the_inlet_and_outlet_is_the_top_row_only() {
+    let mut sim =
+        Simulation::new(parse_case(&still_channel("[inlet]\nvelocity = 0.0\n"), "c.toml").unwrap());
+    let check = |sim: &Simulation| {
+        let p = &sim.particles;
+        let mut seen = [0usize; 3];
+        for i in 0..p.len() {
+            let k = match p.kind[i] {
+                Kind::Fluid => 0,
+                Kind::InletBoundary => 1,
+                Kind::Outlet => 2,
+                _ => continue,
+            };
+            let top = (p.y[i] - 0.95).abs() < 0.01;
+            assert_eq!(
+                p.is_free_surface(i),
+                top,
+                "{:?} at ({:.3}, {:.3})",
+                p.kind[i],
+                p.x[i],
+                p.y[i]
+            );
+            if top {
+                assert_eq!(p.p[i], 0.0, "{:?} at x = {:.3}", p.kind[i], p.x[i]);
+                seen[k] += 1;
+            } else {
+                // Hydrostatic p = g (0.95 - y) >= 0.1 below the top row; what the first
+                // step changes is far smaller (1e-2 of it: measured 3e-4).
+                assert!(
+                    p.p[i] > 0.05,
+                    "{:?} at ({:.3}, {:.3}): p {}",
+                    p.kind[i],
+                    p.x[i],
+                    p.y[i],
+                    p.p[i]
+                );
+            }
+        }
+        // 40 fluid columns, one inlet lane on top, 5 buffer columns (4h / dx).
+        assert_eq!(seen, [40, 1, 5]);
+    };
+    check(&sim);
+    sim.advance().unwrap();
+    check(&sim);
+}
+
+/// The bed under the inlet lanes and the outlet buffer is wet (`Kind::is_flow`): after
+/// a step of still water every wall boundary particle under the fluid, the lanes and
+/// the buffer keeps the hydrostatic pressure of the water above it, g (0.95 - y_b) =
+/// 1.0 at y_b = -0.05, to 1% (the first step's departure from rest is ~1e-3 of it:
+/// measured 3e-4 off the buffer's end). Counted dry, the walls under the buffer's far
+/// part (which see only outlet particles) were set to p = 0 and the buffer's bed
+/// pressure fell by 0.73 of its 0.9 in two steps.
+#[test]
+fn the_bed_under_the_open_boundaries_keeps_the_hydrostatic_pressure() {
+    let mut sim =
+        Simulation::new(parse_case(&still_channel("[inlet]\nvelocity = 0.0\n"), "c.toml").unwrap());
+    for _ in 0..2 {
+        sim.advance().unwrap();
+    }
+    let p = &sim.particles;
+    let (x_out, len) = sim.open.outlet.unwrap();
+    let mut under = 0;
+    for i in 0..p.len() {
+        if p.kind[i] != Kind::Wall || p.x[i] > x_out + len || p.x[i] < -0.3 {
+            continue;
+        }
+        let want = 0.95 - p.y[i];
+        assert!(
+            (p.p[i] - want).abs() < 1e-3 * want,
+            "wall at x = {:.3}: p {} vs {want}",
+            p.x[i],
+            p.p[i]
+        );
+        under += (p.x[i] > x_out) as usize;
+    }
+    assert_eq!(under, 5);
+}
+
+/// An outlet particle that moves back across the outlet line is fluid again (section
+/// 2.3 read both ways: a particle is an outlet particle because it lies beyond the line).
+#[test]
+fn an_outlet_particle_back_across_the_outlet_line_is_fluid_again() {
+    let mut sim =
+        Simulation::new(parse_case(&still_channel("[inlet]\nvelocity = 0.0\n"), "c.toml").unwrap());
+    let (x_out, _) = sim.open.outlet.unwrap();
+    let p = &mut sim.particles;
+    let i = (0..p.len()).find(|&i| p.kind[i] == Kind::Outlet).unwrap();
+    let j = (0..p.len())
+        .find(|&j| p.kind[j] == Kind::Outlet && j != i)
+        .unwrap();
+    p.x[i] = x_out - 0.01;
+    let mut work = Default::default();
+    let case = sim.case.clone();
+    let tr = isph::scheme::open_boundary::transfer(p, &sim.open, &case, &sim.lanes, &mut work);
+    assert_eq!(p.kind[i], Kind::Fluid);
+    assert_eq!(p.kind[j], Kind::Outlet);
+    assert_eq!(tr, Default::default());
 }

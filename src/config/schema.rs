@@ -256,7 +256,10 @@ pub struct SurfaceWave {
 #[serde(rename_all = "kebab-case")]
 pub enum InitialVelocity {
     Rest,
-    /// u = (U, 0) everywhere: an impulsive start of a stream.
+    /// u = (U, 0) everywhere, U the reference speed `physics.reference_velocity` (not
+    /// an inlet's velocity): an impulsive start of a stream. With an inlet at another
+    /// speed the start is not the inlet's stream (inlet velocity 0 and U = 1: the fluid
+    /// runs out through the outlet and nothing comes in).
     Uniform,
     /// u = -U cos(2 pi x) sin(2 pi y), v = U sin(2 pi x) cos(2 pi y) (validation-targets.md section 3).
     TaylorGreen,

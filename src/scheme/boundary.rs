@@ -41,15 +41,17 @@ pub fn update_dummies(p: &mut Particles, period: &Periodicity, gx: f64, gy: f64)
 /// value of the column it was set up under or last saw (in the dam break the bed ahead
 /// of the column starts at rho g H = 2), and the front hit a pressure step of 2 over
 /// one spacing (test in `verification/solver.rs`). Returns how many walls were dry.
+///
+/// Inlet and outlet particles count as fluid here ([`Kind::is_flow`]): counted dry, the
+/// bed under the outlet buffer, which sees only outlet particles, was set to p = 0
+/// under water 0.9 deep, the Rhie-Chow source of the buffer's rows beside it reached
+/// |div| = 3 in the first step of still water, the buffer's bed pressure fell by 0.73
+/// in two steps and the water drained out of the channel along the bed (issue 11,
+/// the outlet rows traced in `cargo run --release --example channel_probe -- 2 0.03 0 0`).
 pub fn dry_walls_to_zero(p: &mut Particles, lists: &NeighbourLists) -> usize {
     let mut dry = 0;
     for i in 0..p.len() {
-        if p.kind[i] == Kind::Wall
-            && !lists
-                .of(i)
-                .iter()
-                .any(|q| p.kind[q.j as usize] == Kind::Fluid)
-        {
+        if p.kind[i] == Kind::Wall && !lists.of(i).iter().any(|q| p.kind[q.j as usize].is_flow()) {
             p.p[i] = 0.0;
             dry += 1;
         }

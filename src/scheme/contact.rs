@@ -58,7 +58,8 @@ pub fn contact_walls_into(
                 let mut nearest: Option<&Pair> = None;
                 for q in lists.of(i) {
                     let j = q.j as usize;
-                    if p.kind[j] != Kind::Fluid {
+                    // Inlet and outlet particles are the flow continued (`Kind::is_flow`).
+                    if !p.kind[j].is_flow() {
                         continue;
                     }
                     if !p.is_free_surface(j) {

@@ -309,12 +309,14 @@ fn detect_free_surface(
     let det = free_surface::Detection {
         scan_radius: case.free_surface.scan_radius,
         eigenvalue_threshold: case.free_surface.eigenvalue_threshold,
+        outlet_end: ctx.open.outlet.map(|(x, len)| x + len),
     };
     free_surface::detect(s.particles, s.lists, s.geo, &det, s.normal, scratch);
     operators::laplacian_surface_fallback(s.geo, s.particles);
     let p = &mut *s.particles;
     for i in 0..n {
-        if matches!(p.kind[i], Kind::Fluid | Kind::Outlet) && p.is_free_surface(i) {
+        let open = matches!(p.kind[i], Kind::Fluid | Kind::Outlet | Kind::InletBoundary);
+        if open && p.is_free_surface(i) {
             p.p[i] = 0.0;
         }
     }

@@ -1,8 +1,9 @@
 //! Free-surface particle tracking (paper section 2.4, eqs. 6-8): colour-function
 //! screening plus the neighbour scan of Marrone et al. (2010).
 
+use crate::kernel;
 use crate::neighbours::{NeighbourLists, Pair};
-use crate::operators::{apply_sym, min_eigenvalue, Geometry};
+use crate::operators::{apply_sym, inv_sym, min_eigenvalue, Geometry};
 use crate::particles::{Kind, Particles};
 use rayon::prelude::*;
 
@@ -15,6 +16,69 @@ pub struct Detection {
     pub scan_radius: f64,
     /// Candidate threshold on the smallest eigenvalue of M_i = G_i^{-1}.
     pub eigenvalue_threshold: f64,
+    /// The far end x_e of the outlet buffer, if the case has an outlet: beyond it the
+    /// flow goes on, and the support that the end cuts off is not air
+    /// ([`continued_beyond`]).
+    pub outlet_end: Option<f64>,
+}
+
+/// The neighbours of outlet particle i with the flow continued beyond the buffer's far
+/// end x_e: its neighbour pairs and, for every fluid or outlet particle j among them
+/// and i itself (all at x <= x_e), the mirror image of j about x_e, at (2 x_e - x_j,
+/// y_j), where it lies in i's support. None where i's support does not reach x_e.
+///
+/// Why: the buffer is a truncation of the flow (paper section 2.3: it is there so that
+/// the fluid at the outlet line has a full support). Its outer end has no particles
+/// beyond it, so Marrone's scan (Marrone et al. 2010, section 3) found the umbrella of
+/// every particle of the last column empty and called it free surface at every depth:
+/// p = 0 down to the bed there, and still water drained out of the channel near the bed
+/// (issue 11: the fluid count fell 25% in 20 time units in a channel 2 long, probe
+/// `cargo run --release --example channel_probe -- 2 20 0 0.5`). Only the top of the
+/// buffer borders the air. The mirror is the continuation that the outlet itself
+/// assumes: its particles take the velocity of the fluid at the outlet line
+/// (`open_boundary::interpolate_outlet`), a zero gradient normal to it, and an even
+/// reflection is the zero-gradient extension of the particle distribution and of the
+/// surface elevation. A mirror image is never nearer i than the particle itself (both
+/// are at x <= x_e), so i's neighbour list holds every particle whose image is in the
+/// support. The images are for the detection only (colour gradient, M_i, normal and
+/// scan); the operators of the step see the particles as they are.
+pub fn continued_beyond(
+    p: &Particles,
+    lists: &NeighbourLists,
+    i: usize,
+    x_end: f64,
+) -> Option<Vec<Pair>> {
+    let reach = kernel::SUPPORT * p.h[i];
+    let gap = x_end - p.x[i];
+    if p.kind[i] != Kind::Outlet || gap >= reach || gap < 0.0 {
+        return None;
+    }
+    let mut pairs = lists.of(i).to_vec();
+    let own = Pair {
+        j: i as u32,
+        dx: 0.0,
+        dy: 0.0,
+        f: 0.0,
+    };
+    for q in lists.of(i).iter().chain(std::iter::once(&own)) {
+        let j = q.j as usize;
+        if !matches!(p.kind[j], Kind::Fluid | Kind::Outlet) || p.x[j] > x_end {
+            continue;
+        }
+        // x_j = x_i + q.dx, so its image is at 2 x_e - x_i - q.dx, x_i + (2 gap - q.dx).
+        let dx = 2.0 * gap - q.dx;
+        let hij = kernel::pair_h(p.h[i], p.h[j]);
+        let r = dx.hypot(q.dy);
+        if r < kernel::SUPPORT * hij && r > 0.0 {
+            pairs.push(Pair {
+                j: q.j,
+                dx,
+                dy: q.dy,
+                f: kernel::f(r, hij),
+            });
+        }
+    }
+    Some(pairs)
 }
 
 /// Tolerance on |grad c| relative to 1/h below which the colour gradient counts as zero
@@ -78,6 +142,7 @@ pub fn detect(
 ) {
     let n = p.len();
     normal.resize(n, [0.0; 2]);
+    let pp = &*p;
     let colour = &p.colour;
     let kind = &p.kind;
     let vol = &p.vol;
@@ -85,14 +150,33 @@ pub fn detect(
     (0..n)
         .into_par_iter()
         .map(|i| {
-            // Outlet particles too: the paper sets p = 0 at outlet particles on the surface.
-            if !matches!(kind[i], Kind::Fluid | Kind::Outlet) {
+            // Outlet and inlet boundary particles too: the paper sets p = 0 at inlet and
+            // outlet particles on the surface (section 2.3). An inlet boundary particle's
+            // support is full but for the air: its lane's dummies lie behind it
+            // (`setup::add_open_boundaries`). Inlet dummies copy its pressure.
+            if !matches!(kind[i], Kind::Fluid | Kind::Outlet | Kind::InletBoundary) {
                 return (1.0, [0.0, 0.0]);
             }
             let h = hs[i];
             let r = det.scan_radius * h;
+            let continued = det
+                .outlet_end
+                .and_then(|x_end| continued_beyond(pp, lists, i, x_end));
+            let (pairs, m, g) = match &continued {
+                Some(pairs) => {
+                    let mut m = [0.0; 3];
+                    for q in pairs {
+                        let w = q.f * vol[q.j as usize];
+                        m[0] += w * q.dx * q.dx;
+                        m[1] += w * q.dx * q.dy;
+                        m[2] += w * q.dy * q.dy;
+                    }
+                    (pairs.as_slice(), m, inv_sym(m))
+                }
+                None => (lists.of(i), geo.m[i], geo.g[i]),
+            };
             let (mut cx, mut cy, mut ax, mut ay) = (0.0, 0.0, 0.0, 0.0);
-            for q in lists.of(i) {
+            for q in pairs {
                 let w = q.f * vol[q.j as usize];
                 let dc = colour[q.j as usize] - colour[i];
                 cx += w * dc * q.dx;
@@ -100,10 +184,10 @@ pub fn detect(
                 ax += w * q.dx;
                 ay += w * q.dy;
             }
-            let (gcx, gcy) = apply_sym(&geo.g[i], cx, cy);
+            let (gcx, gcy) = apply_sym(&g, cx, cy);
             let gmag = (gcx * gcx + gcy * gcy).sqrt();
             let by_colour = gmag > GRAD_ZERO / h;
-            let lambda = min_eigenvalue(&geo.m[i]);
+            let lambda = min_eigenvalue(&m);
             let by_eigen = lambda < det.eigenvalue_threshold;
             if !by_colour && !by_eigen {
                 return (colour[i], [0.0, 0.0]);
@@ -111,7 +195,7 @@ pub fn detect(
             // Normal: Marrone's -G sum grad W V where the support is visibly truncated,
             // else eq. (8). At a contact line eq. (8) tilts towards the wall, whose
             // particles carry c = 1, and the ghosts of section 2.9 would follow it.
-            let (bx, by) = apply_sym(&geo.g[i], ax, ay);
+            let (bx, by) = apply_sym(&g, ax, ay);
             let bm = (bx * bx + by * by).sqrt();
             // Where neither gives a direction (the middle of a sheet one particle thick:
             // its neighbours sit symmetrically along it and both sums vanish), the
@@ -122,7 +206,7 @@ pub fn detect(
             } else if by_colour {
                 [(-gcx / gmag, -gcy / gmag), (0.0, 0.0)]
             } else {
-                let (ex, ey) = min_eigenvector(&geo.m[i]);
+                let (ex, ey) = min_eigenvector(&m);
                 [(ex, ey), (-ex, -ey)]
             };
             if lambda <= SURELY_SURFACE {
@@ -136,7 +220,7 @@ pub fn detect(
                     continue;
                 }
                 let (tx, ty) = (r * nx, r * ny);
-                let occupied = lists.of(i).iter().any(|q| {
+                let occupied = pairs.iter().any(|q| {
                     let (jx, jy) = (q.dx - tx, q.dy - ty);
                     if q.r2() >= 2.0 * r * r {
                         jx * jx + jy * jy < edge * edge
@@ -186,7 +270,9 @@ fn surface_without_interior_neighbour(
     geo: &Geometry,
     scratch: &mut [(f64, [f64; 2])],
 ) {
-    let interior = |j: usize| matches!(p.kind[j], Kind::Fluid | Kind::Outlet) && scratch[j].0 > 0.5;
+    let interior = |j: usize| {
+        matches!(p.kind[j], Kind::Fluid | Kind::Outlet | Kind::InletBoundary) && scratch[j].0 > 0.5
+    };
     let lonely: Vec<usize> = (0..p.len())
         .filter(|&i| p.kind[i] == Kind::Fluid && interior(i))
         .filter(|&i| !lists.of(i).iter().any(|q| interior(q.j as usize)))
@@ -300,7 +386,7 @@ pub fn add_air_pressure(
                 let w = q.f * p.vol[j];
                 ax += w * q.dx;
                 ay += w * q.dy;
-                if matches!(p.kind[j], Kind::Fluid | Kind::Outlet)
+                if matches!(p.kind[j], Kind::Fluid | Kind::Outlet | Kind::InletBoundary)
                     && p.is_free_surface(j)
                     && nearest.is_none_or(|n| q.r2() < n.r2())
                 {

@@ -119,11 +119,22 @@ pub struct LaneWork {
 }
 
 /// Kind changes at the end of a step: an inlet boundary particle that crossed the inlet
-/// line melts into fluid; fluid that crossed the outlet line becomes an outlet particle;
+/// line melts into fluid; fluid that crossed the outlet line becomes an outlet particle,
+/// and an outlet particle that moved back across it becomes fluid again;
 /// an outlet particle past the buffer is recycled to the inlet as a dummy of the lane with
 /// the fewest particles (ties: the lane whose last particle is nearest the inlet line),
 /// one spacing behind that lane's last particle. Then in each lane the particle nearest
 /// the inlet line is the boundary particle and the others are its dummies.
+///
+/// The way back is the paper's rule read both ways (section 2.3: a particle is an outlet
+/// particle because it lies beyond the outlet line). One way only, the outlet line was
+/// a ratchet: where the flow at the line is not outward (still water, whose velocity
+/// there is noise about zero), every excursion past the line was kept, outlet particles
+/// drifted back into the domain with the interpolated velocity, never fluid again, and
+/// crowded the fluid until the shifting limit collapsed the step (still water 2 long,
+/// t = 22.9: `cargo run --release --example channel_probe -- 2 40 0 0.5`). A stream that
+/// leaves the domain (every case with an outlet before the free-surface channel) has
+/// no outlet particle behind the line, so the rule does not act there.
 pub fn transfer(
     p: &mut Particles,
     ob: &OpenBoundaries,
@@ -149,6 +160,9 @@ pub fn transfer(
             if p.kind[i] == Kind::Fluid && p.x[i] >= x_out {
                 p.kind[i] = Kind::Outlet;
                 t.to_outlet += 1;
+            } else if p.kind[i] == Kind::Outlet && p.x[i] < x_out {
+                // Back across the outlet line: fluid again (not counted in `Transfers`).
+                p.kind[i] = Kind::Fluid;
             }
         }
         if let Some(x_in) = ob.inlet {

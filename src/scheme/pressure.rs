@@ -16,9 +16,10 @@ use rayon::prelude::*;
 #[derive(Debug, Default)]
 pub struct PressureMatrix {
     pub a: CsrMatrix,
-    /// Rows solved for: fluid off the free surface, wall and inlet boundary particles
-    /// with a fluid neighbour, outlet particles outside the p = 0 zone. Every other row
-    /// is an identity (dp = 0).
+    /// Rows solved for: fluid off the free surface, walls that see fluid, inlet or
+    /// outlet particles, inlet boundary particles off the free surface with a fluid
+    /// neighbour, outlet particles off the free surface and outside the p = 0 zone.
+    /// Every other row is an identity (dp = 0).
     pub active: Vec<bool>,
     /// Row pinned to dp = 0 when there is no Dirichlet row (usize::MAX otherwise).
     pub pin: usize,
@@ -72,23 +73,29 @@ pub fn pressure_matrix_into(
     let n = p.len();
     let pp = p;
     let outlet_zero = |i: usize| outlet_zero_from.is_some_and(|x| pp.x[i] >= x);
-    // Active rows: fluid off the surface, wall and inlet boundary particles with a
-    // fluid neighbour, outlet particles outside the p = 0 zone.
+    // Active rows: as `PressureMatrix::active` says.
     m.active.resize(n, false);
     m.active.par_iter_mut().enumerate().for_each(|(i, a)| {
         *a = match pp.kind[i] {
             Kind::Fluid => !pp.is_free_surface(i),
-            Kind::Wall | Kind::InletBoundary => lists
-                .of(i)
-                .iter()
-                .any(|q| pp.kind[q.j as usize] == Kind::Fluid),
+            // Inlet and outlet particles wet a wall too (`boundary::dry_walls_to_zero`).
+            Kind::Wall => lists.of(i).iter().any(|q| pp.kind[q.j as usize].is_flow()),
+            // An inlet particle on the free surface takes p = 0 (section 2.3).
+            Kind::InletBoundary => {
+                !pp.is_free_surface(i)
+                    && lists
+                        .of(i)
+                        .iter()
+                        .any(|q| pp.kind[q.j as usize] == Kind::Fluid)
+            }
             Kind::Outlet => !outlet_zero(i) && !pp.is_free_surface(i),
             Kind::WallDummy | Kind::InletDummy => false,
         }
     });
     let active = &m.active;
     let has_dirichlet = (0..n).any(|i| {
-        (matches!(pp.kind[i], Kind::Fluid | Kind::Outlet) && pp.is_free_surface(i))
+        (matches!(pp.kind[i], Kind::Fluid | Kind::Outlet | Kind::InletBoundary)
+            && pp.is_free_surface(i))
             || (pp.kind[i] == Kind::Outlet && outlet_zero(i))
     });
     let pin = if has_dirichlet {
