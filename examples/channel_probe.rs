@@ -15,6 +15,9 @@ fn main() {
     let arg = |k: usize, d: f64| a.get(k).map_or(d, |s| s.parse().unwrap());
     let (length, t_end, u, layer) = (arg(0, 2.0), arg(1, 10.0), arg(2, 0.0), arg(3, 0.5));
     let mut tables = format!("[inlet]\nvelocity = {u:?}\n");
+    if let Ok(x0) = std::env::var("BLASIUS") {
+        tables += &format!("blasius = {{ development_length = {x0} }}\n");
+    }
     if layer > 0.0 {
         tables += &format!("absorption = {{ length = {layer:?} }}\n");
         tables += &format!("[outlet]\nabsorption = {{ length = {layer:?} }}\n");
@@ -22,6 +25,12 @@ fn main() {
     let text = isph::testing::open_channel(length, u != 0.0, &tables);
     let mut case = isph::config::parse_case(&text, "c.toml").unwrap();
     case.time.t_end = t_end;
+    if u != 0.0 {
+        case.physics.reference_velocity = u;
+    }
+    if let Ok(re) = std::env::var("RE") {
+        case.physics.re = re.parse().unwrap();
+    }
     let mut sim = Simulation::new(case);
     let level = 0.95;
     let every = std::env::var("EVERY")
@@ -78,10 +87,26 @@ fn report(sim: &Simulation, level: f64, n0: usize) {
         .filter(|&i| p.kind[i] == Kind::Outlet && p.is_free_surface(i))
         .map(|i| format!("({:.2},{:.2})", p.x[i], p.y[i]))
         .collect();
-    let umax = (0..p.len())
+    let (umax, fast) = (0..p.len())
         .filter(|&i| p.kind[i] == Kind::Fluid)
-        .map(|i| p.u[i].hypot(p.v[i]))
-        .fold(0.0, f64::max);
+        .map(|i| (p.u[i].hypot(p.v[i]), i))
+        .fold((0.0, 0), |a, b| if b.0 > a.0 { b } else { a });
+    print!(
+        "fastest ({:.3},{:.3}) c {} ",
+        p.x[fast], p.y[fast], p.colour[fast]
+    );
+    if std::env::var("PROFILE").is_ok() {
+        let mut top: Vec<(f64, f64)> = (0..p.len())
+            .filter(|&i| p.kind[i] == Kind::Fluid && p.is_free_surface(i))
+            .map(|i| (p.x[i], p.y[i]))
+            .collect();
+        top.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let s: Vec<String> = top
+            .iter()
+            .map(|(x, y)| format!("{x:.2}:{:+.4}", y - level))
+            .collect();
+        println!("   surface {}", s.join(" "));
+    }
     if std::env::var("DETAIL").is_ok() {
         // Bottom row and the row at mid-depth: x, kind, u, v, p - hydrostatic.
         let mut rows: Vec<usize> = (0..p.len())
@@ -108,6 +133,10 @@ fn report(sim: &Simulation, level: f64, n0: usize) {
             );
         }
     }
+    let water = (0..p.len())
+        .filter(|&i| matches!(p.kind[i], Kind::Fluid | Kind::Outlet))
+        .count();
+    print!("water {water} ");
     println!(
         "t {:7.3} step {:5} fluid {} ({:+.3}%) surf dev {:.4} p err {:.4} at ({:.2},{:.2}) umax {:.4} outlet fs {}",
         sim.t,

@@ -412,3 +412,70 @@ fn an_outlet_particle_back_across_the_outlet_line_is_fluid_again() {
     assert_eq!(p.kind[j], Kind::Outlet);
     assert_eq!(tr, Default::default());
 }
+
+/// Issue 11, Done when: still water 1 deep in an open channel 2 long (inlet at rest,
+/// outlet, bed, free surface, absorption layers 0.5 long at both ends, dx = 0.1) keeps
+/// a flat surface and the hydrostatic pressure over 20 flow-through lengths. For still
+/// water the flow-through time is the channel length over the case's reference speed
+/// (`physics.reference_velocity` = 1, which sets the CFL floor and the shifting
+/// distance): 20 x 2 / 1 = 40 time units, 1539 steps.
+///
+/// Tolerances: every free-surface particle within 1% of the depth of the still-water
+/// level, and every interior fluid particle's pressure within 1% of the bed's
+/// hydrostatic pressure g 0.95 of g (0.95 - y) (the issue's < 1%); the water (fluid and
+/// outlet particles, dx^2 each: nothing enters at an inlet at rest, so whatever leaves
+/// through the buffer's end is lost) conserved within 0.5% (the issue's), i.e. exactly
+/// here (250 particles, one is 0.4%).
+///
+/// Ignored: it fails, first at t = 14.09 (pressure 1.0% low at (0.82, 0.65)). Measured
+/// (`cargo run --release --example channel_probe -- 2 40 0 0.5`, every 0.5): the water
+/// is conserved exactly (250 throughout); up to t = 14 the surface is within 0.2% of
+/// the depth and the pressure within 0.1%; but the surface row drifts toward the inlet
+/// (its first particle 0.05 -> 0.02 by t = 3) and at t = 14.5 a gap opens near x = 0.9
+/// where a surface particle lies 0.049 below the level (5% of the depth), the pressure
+/// error peaking at 1.07% at t = 17.5; without the layers the same happens (0.065 at
+/// t = 14.5), so it is not the layers. Run with
+/// `cargo test --release --test verification still_water -- --ignored`.
+#[test]
+#[ignore = "fails: the surface row opens a gap at t = 14.5 (a surface particle 5% of the depth low)"]
+fn still_water_in_the_open_channel_stays_flat_and_hydrostatic() {
+    let tables = "[inlet]\nvelocity = 0.0\nabsorption = { length = 0.5 }\n\
+                  [outlet]\nabsorption = { length = 0.5 }\n";
+    let text = isph::testing::open_channel(2.0, false, tables);
+    let mut sim = Simulation::new(parse_case(&text, "c.toml").unwrap());
+    let (level, depth, g) = (0.95, 0.95, 1.0);
+    let water = |sim: &Simulation| {
+        let p = &sim.particles;
+        (0..p.len())
+            .filter(|&i| matches!(p.kind[i], Kind::Fluid | Kind::Outlet))
+            .count()
+    };
+    let w0 = water(&sim);
+    let t_end = 20.0 * 2.0 / sim.params.u_ref;
+    while sim.t < t_end {
+        sim.advance().unwrap();
+        let p = &sim.particles;
+        for i in (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid) {
+            if p.is_free_surface(i) {
+                assert!(
+                    (p.y[i] - level).abs() < 0.01 * depth,
+                    "surface at ({:.3}, {:.3}), t = {:.3}",
+                    p.x[i],
+                    p.y[i],
+                    sim.t
+                );
+            } else {
+                let want = g * (level - p.y[i]);
+                assert!(
+                    (p.p[i] - want).abs() < 0.01 * g * level,
+                    "p {} vs {want} at ({:.3}, {:.3}), t = {:.3}",
+                    p.p[i],
+                    p.x[i],
+                    p.y[i],
+                    sim.t
+                );
+            }
+        }
+        assert_eq!(water(&sim), w0, "t = {:.3}", sim.t);
+    }
+}
