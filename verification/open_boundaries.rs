@@ -427,17 +427,13 @@ fn an_outlet_particle_back_across_the_outlet_line_is_fluid_again() {
 /// through the buffer's end is lost) conserved within 0.5% (the issue's), i.e. exactly
 /// here (250 particles, one is 0.4%).
 ///
-/// Ignored: it fails, first at t = 14.09 (pressure 1.0% low at (0.82, 0.65)). Measured
-/// (`cargo run --release --example channel_probe -- 2 40 0 0.5`, every 0.5): the water
-/// is conserved exactly (250 throughout); up to t = 14 the surface is within 0.2% of
-/// the depth and the pressure within 0.1%; but the surface row drifts toward the inlet
-/// (its first particle 0.05 -> 0.02 by t = 3) and at t = 14.5 a gap opens near x = 0.9
-/// where a surface particle lies 0.049 below the level (5% of the depth), the pressure
-/// error peaking at 1.07% at t = 17.5; without the layers the same happens (0.065 at
-/// t = 14.5), so it is not the layers. Run with
-/// `cargo test --release --test verification still_water -- --ignored`.
+/// Measured (`cargo run --release --example channel_probe -- 2 40 0 0.5`, every 0.5):
+/// surface within 0.05% of the depth, pressure within 0.02%, water 250 throughout.
+/// Before the air over the open boundaries had its shifting ghosts (`shifting::
+/// ghosts_into`) this failed at t = 14.09 (a gap in the surface row, a surface particle
+/// 5% of the depth low at t = 14.5); before the outlet's bed was wet and mirrored
+/// beyond the buffer, the channel drained (fluid -17.5% by t = 40).
 #[test]
-#[ignore = "fails: the surface row opens a gap at t = 14.5 (a surface particle 5% of the depth low)"]
 fn still_water_in_the_open_channel_stays_flat_and_hydrostatic() {
     let tables = "[inlet]\nvelocity = 0.0\nabsorption = { length = 0.5 }\n\
                   [outlet]\nabsorption = { length = 0.5 }\n";

@@ -84,6 +84,15 @@ impl RealParticles<'_> {
 /// on the other, one of them 0.09 dx from a fluid particle, whose shift (eq. 33 weighs
 /// a neighbour by r_avg^2 / r^2) was then 2 dx, through the bed (cases/dam-break.toml,
 /// dx = 0.02, t = 1.65; `TRACK=4811 cargo run --release --example dam_trace`).
+///
+/// The air over the open boundaries has its ghosts too: over the outlet buffer's
+/// surface particles and over the top inlet lane (its boundary particle, detected, and
+/// its dummies, with that particle's normal). With ghosts over the fluid only, the
+/// surface fluid beside the inlet saw air on its downstream side and none over the
+/// inlet, and its shift pushed it toward the inlet: in still water the surface row
+/// crept upstream (its first particle 0.05 -> 0.02 by t = 3) until it opened a gap at
+/// x = 0.9, t = 14.5, with a surface particle 5% of the depth low (`cargo run
+/// --release --example channel_probe -- 2 40 0 0.5`).
 pub fn ghosts_into(
     p: &Particles,
     normal: &[[f64; 2]],
@@ -100,8 +109,15 @@ pub fn ghosts_into(
     gy.clear();
     gv.clear();
     for i in 0..p.len() {
-        if p.kind[i] == Kind::Fluid && p.is_free_surface(i) {
-            let [nx, ny] = normal[i];
+        // The surface particle whose air this is: i itself, or for an inlet dummy its
+        // lane's boundary particle.
+        let s = match p.kind[i] {
+            Kind::Fluid | Kind::Outlet | Kind::InletBoundary => i,
+            Kind::InletDummy => p.link[i] as usize,
+            Kind::Wall | Kind::WallDummy => continue,
+        };
+        if p.is_free_surface(s) {
+            let [nx, ny] = normal[s];
             if nx == 0.0 && ny == 0.0 {
                 continue;
             }
