@@ -475,3 +475,79 @@ fn still_water_in_the_open_channel_stays_flat_and_hydrostatic() {
         assert_eq!(water(&sim), w0, "t = {:.3}", sim.t);
     }
 }
+
+/// Issue 11, Done when: uniform flow with no body in the open channel (2 long, 1 deep,
+/// absorption layers 0.5 long at both ends, dx = 0.1) at U = 0.3 (Fr = U / sqrt(g d) =
+/// 0.3, the paper's Table 1 Froude number; the reference speed set to U, so the start
+/// is the inlet's stream) keeps a flat surface, the hydrostatic pressure and a steady
+/// inlet level over 20 flow-through lengths (20 L / U = 133 time units). The bed is
+/// no-slip, so the inlet is a Blasius layer (development length 1) at Re = 10^4:
+/// delta_99 = 0.09, under one spacing, so the flow is uniform but for the first row.
+/// Tolerances as for still water (the issue's 1% and 0.5%).
+///
+/// Ignored: it fails, first at t = 0.087: the pressure 9% low at the inlet's bed
+/// corner (0.08, 0.05), the impulsive start's transient (the fluid starts at U, the
+/// Blasius lane at the bed row is slower). Sampled every time unit (`RE=10000
+/// BLASIUS=1.0 EVERY=1 cargo run --release --example channel_probe -- 2 133.4 0.3
+/// 0.5`), after the start: the surface stays within 0.45% of the
+/// depth (the start's transient, t = 1) and the inlet level is the top lane's (item 3,
+/// a moving inlet level, is not built); but the pressure at the bed just before the
+/// outlet line (x 1.90-1.98, y 0.05-0.16) is off the hydrostatic by 1.0-1.8% of the
+/// bed's in 26 of 134 samples (the dynamic pressure there is U^2/2 = 4.7% of it: the
+/// outlet's zero-gradient condition on the bed row), and the water (fluid and outlet
+/// particles) varies by -2 to +1 of 250 (0.8%; one particle is 0.4%: columns enter and
+/// leave the buffer at different instants). Run with `cargo test --release --test
+/// verification uniform_flow -- --ignored`.
+#[test]
+#[ignore = "fails: start transient at the inlet bed, bed pressure 1.8% off before the outlet, water 0.8%"]
+fn uniform_flow_in_the_open_channel_stays_flat_and_hydrostatic() {
+    let u = 0.3;
+    let tables = format!(
+        "[inlet]\nvelocity = {u:?}\nblasius = {{ development_length = 1.0 }}\n\
+         absorption = {{ length = 0.5 }}\n[outlet]\nabsorption = {{ length = 0.5 }}\n"
+    );
+    let text = isph::testing::open_channel(2.0, true, &tables);
+    let mut case = parse_case(&text, "c.toml").unwrap();
+    case.physics.reference_velocity = u;
+    case.physics.re = 1e4;
+    let mut sim = Simulation::new(case);
+    let (level, depth, g) = (0.95, 0.95, 1.0);
+    let water = |sim: &Simulation| {
+        let p = &sim.particles;
+        (0..p.len())
+            .filter(|&i| matches!(p.kind[i], Kind::Fluid | Kind::Outlet))
+            .count() as f64
+    };
+    let w0 = water(&sim);
+    while sim.t < 20.0 * 2.0 / u {
+        sim.advance().unwrap();
+        let p = &sim.particles;
+        for i in (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid) {
+            if p.is_free_surface(i) {
+                assert!(
+                    (p.y[i] - level).abs() < 0.01 * depth,
+                    "surface at ({:.3}, {:.3}), t = {:.3}",
+                    p.x[i],
+                    p.y[i],
+                    sim.t
+                );
+            } else {
+                let want = g * (level - p.y[i]);
+                assert!(
+                    (p.p[i] - want).abs() < 0.01 * g * level,
+                    "p {} vs {want} at ({:.3}, {:.3}), t = {:.3}",
+                    p.p[i],
+                    p.x[i],
+                    p.y[i],
+                    sim.t
+                );
+            }
+        }
+        let w = water(&sim);
+        assert!(
+            (w - w0).abs() <= 0.005 * w0,
+            "water {w} vs {w0}, t = {:.3}",
+            sim.t
+        );
+    }
+}

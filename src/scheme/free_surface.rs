@@ -26,6 +26,9 @@ pub struct Detection {
 /// end x_e: its neighbour pairs and, for every fluid or outlet particle j among them
 /// and i itself (all at x <= x_e), the mirror image of j about x_e, at (2 x_e - x_j,
 /// y_j), where it lies in i's support. None where i's support does not reach x_e.
+/// (A particle already past x_e, at the intermediate positions before the step's
+/// recycling, takes the images too: without them one at the bed, at (2.52, 0.04) with
+/// x_e = 2.52, was free surface, p = 0 under water 0.9 deep.)
 ///
 /// Why: the buffer is a truncation of the flow (paper section 2.3: it is there so that
 /// the fluid at the outlet line has a full support). Its outer end has no particles
@@ -50,7 +53,9 @@ pub fn continued_beyond(
 ) -> Option<Vec<Pair>> {
     let reach = kernel::SUPPORT * p.h[i];
     let gap = x_end - p.x[i];
-    if p.kind[i] != Kind::Outlet || gap >= reach || gap < 0.0 {
+    // Past x_e (gap < 0: the detection runs at x*, before recycling) the images are
+    // those of the particles before the end; its own is skipped below (x_i > x_e).
+    if p.kind[i] != Kind::Outlet || gap >= reach {
         return None;
     }
     let mut pairs = lists.of(i).to_vec();
