@@ -171,16 +171,24 @@ fn absorption_layers_of_length_zero_change_nothing() {
     assert!(zero == none);
 }
 
-/// The layers act at the end of every step: after 20 steps the fluid within 0.2 of the
-/// inlet line (gamma >= 1 - 7e-4 for a layer 1 long) moves at most 1e-3 of the fastest
-/// fluid speed, and the free-surface particles within 0.1 of the outlet line (gamma >=
-/// 1 - 1.5e-3 for a layer 0.5 long) lie within 1e-3 dx of the outlet level: what a step
-/// moves them by (under dx) times 1 - gamma.
+/// The layers act at the end of every step: still water set moving at u = 0.1 (the
+/// inlet at rest), after 20 steps the fluid within 0.2 of the inlet line (gamma >= 1 -
+/// 7e-4 for a layer 1 long) moves at most 1e-3 of the fastest fluid speed, and the
+/// free-surface particles within 0.1 of the outlet line (gamma >= 1 - 1.5e-3 for a
+/// layer 0.5 long) lie within 1e-3 dx of the outlet level: what a step moves them by
+/// (under dx) times 1 - gamma. (Still water left at rest stays at rest to round-off
+/// since the open boundaries' bed is wet, fastest speed 3e-6: nothing to absorb.)
 #[test]
 fn absorption_layers_act_in_the_step() {
     let tables = "[inlet]\nvelocity = 0.0\nabsorption = { length = 1.0 }\n\
                   [outlet]\nabsorption = { length = 0.5 }\n";
     let mut sim = Simulation::new(parse_case(&still_channel(tables), "c.toml").unwrap());
+    let p = &mut sim.particles;
+    for i in 0..p.len() {
+        if p.kind[i] == Kind::Fluid {
+            p.u[i] = 0.1;
+        }
+    }
     for _ in 0..20 {
         sim.advance().unwrap();
     }
@@ -295,4 +303,251 @@ fn submerged_cylinder_in_still_water_has_no_lift_without_buoyancy() {
         fine.abs() < 0.25 * cl.abs(),
         "Cl {cl} at dx 0.1, {fine} at 0.05"
     );
+}
+
+/// Free-surface detection at the open boundaries (issue 11 item 4), in still water 1
+/// deep in the open channel at its start: the surface is the top particle row (0.95)
+/// and nothing else. The outer end of the outlet buffer is not air (the flow goes on
+/// beyond it: `free_surface::continued_beyond`); without that, every particle of its
+/// last column was free surface down to the bed. The inlet boundary particle of the top
+/// lane is on the surface and those below it are not; inlet and outlet particles on
+/// the surface hold p = 0 (section 2.3), those below the hydrostatic value.
+#[test]
+fn free_surface_at_the_inlet_and_outlet_is_the_top_row_only() {
+    let mut sim =
+        Simulation::new(parse_case(&still_channel("[inlet]\nvelocity = 0.0\n"), "c.toml").unwrap());
+    let check = |sim: &Simulation| {
+        let p = &sim.particles;
+        let mut seen = [0usize; 3];
+        for i in 0..p.len() {
+            let k = match p.kind[i] {
+                Kind::Fluid => 0,
+                Kind::InletBoundary => 1,
+                Kind::Outlet => 2,
+                _ => continue,
+            };
+            let top = (p.y[i] - 0.95).abs() < 0.01;
+            assert_eq!(
+                p.is_free_surface(i),
+                top,
+                "{:?} at ({:.3}, {:.3})",
+                p.kind[i],
+                p.x[i],
+                p.y[i]
+            );
+            if top {
+                assert_eq!(p.p[i], 0.0, "{:?} at x = {:.3}", p.kind[i], p.x[i]);
+                seen[k] += 1;
+            } else {
+                // Hydrostatic p = g (0.95 - y) >= 0.1 below the top row; what the first
+                // step changes is far smaller (1e-2 of it: measured 3e-4).
+                assert!(
+                    p.p[i] > 0.05,
+                    "{:?} at ({:.3}, {:.3}): p {}",
+                    p.kind[i],
+                    p.x[i],
+                    p.y[i],
+                    p.p[i]
+                );
+            }
+        }
+        // 40 fluid columns, one inlet lane on top, 5 buffer columns (4h / dx).
+        assert_eq!(seen, [40, 1, 5]);
+    };
+    check(&sim);
+    sim.advance().unwrap();
+    check(&sim);
+}
+
+/// The bed under the inlet lanes and the outlet buffer is wet (`Kind::is_flow`): after
+/// a step of still water every wall boundary particle under the fluid, the lanes and
+/// the buffer keeps the hydrostatic pressure of the water above it, g (0.95 - y_b) =
+/// 1.0 at y_b = -0.05, to 1% (the first step's departure from rest is ~1e-3 of it:
+/// measured 3e-4 off the buffer's end). Counted dry, the walls under the buffer's far
+/// part (which see only outlet particles) were set to p = 0 and the buffer's bed
+/// pressure fell by 0.73 of its 0.9 in two steps.
+#[test]
+fn the_bed_under_the_open_boundaries_keeps_the_hydrostatic_pressure() {
+    let mut sim =
+        Simulation::new(parse_case(&still_channel("[inlet]\nvelocity = 0.0\n"), "c.toml").unwrap());
+    for _ in 0..2 {
+        sim.advance().unwrap();
+    }
+    let p = &sim.particles;
+    let (x_out, len) = sim.open.outlet.unwrap();
+    let mut under = 0;
+    for i in 0..p.len() {
+        if p.kind[i] != Kind::Wall || p.x[i] > x_out + len || p.x[i] < -0.3 {
+            continue;
+        }
+        let want = 0.95 - p.y[i];
+        assert!(
+            (p.p[i] - want).abs() < 1e-3 * want,
+            "wall at x = {:.3}: p {} vs {want}",
+            p.x[i],
+            p.p[i]
+        );
+        under += (p.x[i] > x_out) as usize;
+    }
+    assert_eq!(under, 5);
+}
+
+/// An outlet particle that moves back across the outlet line is fluid again (section
+/// 2.3 read both ways: a particle is an outlet particle because it lies beyond the line).
+#[test]
+fn an_outlet_particle_back_across_the_outlet_line_is_fluid_again() {
+    let mut sim =
+        Simulation::new(parse_case(&still_channel("[inlet]\nvelocity = 0.0\n"), "c.toml").unwrap());
+    let (x_out, _) = sim.open.outlet.unwrap();
+    let p = &mut sim.particles;
+    let i = (0..p.len()).find(|&i| p.kind[i] == Kind::Outlet).unwrap();
+    let j = (0..p.len())
+        .find(|&j| p.kind[j] == Kind::Outlet && j != i)
+        .unwrap();
+    p.x[i] = x_out - 0.01;
+    let mut work = Default::default();
+    let case = sim.case.clone();
+    let tr = isph::scheme::open_boundary::transfer(p, &sim.open, &case, &sim.lanes, &mut work);
+    assert_eq!(p.kind[i], Kind::Fluid);
+    assert_eq!(p.kind[j], Kind::Outlet);
+    assert_eq!(tr, Default::default());
+}
+
+/// Issue 11, Done when: still water 1 deep in an open channel 2 long (inlet at rest,
+/// outlet, bed, free surface, absorption layers 0.5 long at both ends, dx = 0.1) keeps
+/// a flat surface and the hydrostatic pressure over 20 flow-through lengths. For still
+/// water the flow-through time is the channel length over the case's reference speed
+/// (`physics.reference_velocity` = 1, which sets the CFL floor and the shifting
+/// distance): 20 x 2 / 1 = 40 time units, 1539 steps.
+///
+/// Tolerances: every free-surface particle within 1% of the depth of the still-water
+/// level, and every interior fluid particle's pressure within 1% of the bed's
+/// hydrostatic pressure g 0.95 of g (0.95 - y) (the issue's < 1%); the water (fluid and
+/// outlet particles, dx^2 each: nothing enters at an inlet at rest, so whatever leaves
+/// through the buffer's end is lost) conserved within 0.5% (the issue's), i.e. exactly
+/// here (250 particles, one is 0.4%).
+///
+/// Measured (`cargo run --release --example channel_probe -- 2 40 0 0.5`, every 0.5):
+/// surface within 0.05% of the depth, pressure within 0.02%, water 250 throughout.
+/// Before the air over the open boundaries had its shifting ghosts (`shifting::
+/// ghosts_into`) this failed at t = 14.09 (a gap in the surface row, a surface particle
+/// 5% of the depth low at t = 14.5); before the outlet's bed was wet and mirrored
+/// beyond the buffer, the channel drained (fluid -17.5% by t = 40).
+#[test]
+fn still_water_in_the_open_channel_stays_flat_and_hydrostatic() {
+    let tables = "[inlet]\nvelocity = 0.0\nabsorption = { length = 0.5 }\n\
+                  [outlet]\nabsorption = { length = 0.5 }\n";
+    let text = isph::testing::open_channel(2.0, false, tables);
+    let mut sim = Simulation::new(parse_case(&text, "c.toml").unwrap());
+    let (level, depth, g) = (0.95, 0.95, 1.0);
+    let water = |sim: &Simulation| {
+        let p = &sim.particles;
+        (0..p.len())
+            .filter(|&i| matches!(p.kind[i], Kind::Fluid | Kind::Outlet))
+            .count()
+    };
+    let w0 = water(&sim);
+    let t_end = 20.0 * 2.0 / sim.params.u_ref;
+    while sim.t < t_end {
+        sim.advance().unwrap();
+        let p = &sim.particles;
+        for i in (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid) {
+            if p.is_free_surface(i) {
+                assert!(
+                    (p.y[i] - level).abs() < 0.01 * depth,
+                    "surface at ({:.3}, {:.3}), t = {:.3}",
+                    p.x[i],
+                    p.y[i],
+                    sim.t
+                );
+            } else {
+                let want = g * (level - p.y[i]);
+                assert!(
+                    (p.p[i] - want).abs() < 0.01 * g * level,
+                    "p {} vs {want} at ({:.3}, {:.3}), t = {:.3}",
+                    p.p[i],
+                    p.x[i],
+                    p.y[i],
+                    sim.t
+                );
+            }
+        }
+        assert_eq!(water(&sim), w0, "t = {:.3}", sim.t);
+    }
+}
+
+/// Issue 11, Done when: uniform flow with no body in the open channel (2 long, 1 deep,
+/// absorption layers 0.5 long at both ends, dx = 0.1) at U = 0.3 (Fr = U / sqrt(g d) =
+/// 0.3, the paper's Table 1 Froude number; the reference speed set to U, so the start
+/// is the inlet's stream) keeps a flat surface, the hydrostatic pressure and a steady
+/// inlet level over 20 flow-through lengths (20 L / U = 133 time units). The bed is
+/// no-slip, so the inlet is a Blasius layer (development length 1) at Re = 10^4:
+/// delta_99 = 0.09, under one spacing, so the flow is uniform but for the first row.
+/// Tolerances as for still water (the issue's 1% and 0.5%).
+///
+/// Ignored: it fails, first at t = 0.087: the pressure 9% low at the inlet's bed
+/// corner (0.08, 0.05), the impulsive start's transient (the fluid starts at U, the
+/// Blasius lane at the bed row is slower). Sampled every time unit (`RE=10000
+/// BLASIUS=1.0 EVERY=1 cargo run --release --example channel_probe -- 2 133.4 0.3
+/// 0.5`), after the start: the surface stays within 0.45% of the
+/// depth (the start's transient, t = 1) and the inlet level is the top lane's (item 3,
+/// a moving inlet level, is not built); but the pressure at the bed just before the
+/// outlet line (x 1.90-1.98, y 0.05-0.16) is off the hydrostatic by 1.0-1.8% of the
+/// bed's in 26 of 134 samples (the dynamic pressure there is U^2/2 = 4.7% of it: the
+/// outlet's zero-gradient condition on the bed row), and the water (fluid and outlet
+/// particles) varies by -2 to +1 of 250 (0.8%; one particle is 0.4%: columns enter and
+/// leave the buffer at different instants). Run with `cargo test --release --test
+/// verification uniform_flow -- --ignored`.
+#[test]
+#[ignore = "fails: start transient at the inlet bed, bed pressure 1.8% off before the outlet, water 0.8%"]
+fn uniform_flow_in_the_open_channel_stays_flat_and_hydrostatic() {
+    let u = 0.3;
+    let tables = format!(
+        "[inlet]\nvelocity = {u:?}\nblasius = {{ development_length = 1.0 }}\n\
+         absorption = {{ length = 0.5 }}\n[outlet]\nabsorption = {{ length = 0.5 }}\n"
+    );
+    let text = isph::testing::open_channel(2.0, true, &tables);
+    let mut case = parse_case(&text, "c.toml").unwrap();
+    case.physics.reference_velocity = u;
+    case.physics.re = 1e4;
+    let mut sim = Simulation::new(case);
+    let (level, depth, g) = (0.95, 0.95, 1.0);
+    let water = |sim: &Simulation| {
+        let p = &sim.particles;
+        (0..p.len())
+            .filter(|&i| matches!(p.kind[i], Kind::Fluid | Kind::Outlet))
+            .count() as f64
+    };
+    let w0 = water(&sim);
+    while sim.t < 20.0 * 2.0 / u {
+        sim.advance().unwrap();
+        let p = &sim.particles;
+        for i in (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid) {
+            if p.is_free_surface(i) {
+                assert!(
+                    (p.y[i] - level).abs() < 0.01 * depth,
+                    "surface at ({:.3}, {:.3}), t = {:.3}",
+                    p.x[i],
+                    p.y[i],
+                    sim.t
+                );
+            } else {
+                let want = g * (level - p.y[i]);
+                assert!(
+                    (p.p[i] - want).abs() < 0.01 * g * level,
+                    "p {} vs {want} at ({:.3}, {:.3}), t = {:.3}",
+                    p.p[i],
+                    p.x[i],
+                    p.y[i],
+                    sim.t
+                );
+            }
+        }
+        let w = water(&sim);
+        assert!(
+            (w - w0).abs() <= 0.005 * w0,
+            "water {w} vs {w0}, t = {:.3}",
+            sim.t
+        );
+    }
 }
