@@ -717,3 +717,79 @@ fn a_lone_pair_diffuses() {
         assert!(lap[i] * (u[1 - i] - u[i]) > 0.0, "row {i}: {}", lap[i]);
     }
 }
+
+/// The pressure equation counts the air beside a free surface as the correction's
+/// gradient does (issue 8, `free_surface::air_in_laplacian`). The row of -lap dp of a
+/// fluid particle beside the surface is Schwaiger's Laplacian (eq. 5) with the
+/// air-counting gradient in its first-order term:
+///   -2 L_i sum_j F_ij V_j [dp_j - dp_i - x_ij . (grad dp_i + (dp_i - 0) b_i)],
+/// the air's increment 0 as in the correction. Without it the matrix row is the plain
+/// Laplacian, Neumann across the cut support, while the gradient of eq. (12) sees the
+/// air as a Dirichlet value: in the validation dam break (dx = 0.02, t = 1.66) the
+/// one-step pressure map then had a period-2 mode with z = -1.39 to -1.61 on the rim of
+/// an air pocket under the toe (`examples/dam_mode.rs`), and 0.67 to 0.77 with the term.
+/// A disordered block (each site moved by up to 0.2 dx) with its surface detected; an
+/// increment with dp = 0 on the surface and arbitrary values inside.
+#[test]
+fn pressure_rows_beside_the_surface_count_the_air_as_the_gradient_does() {
+    let mut state: u64 = 777;
+    let mut rnd = || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (state >> 33) as f64 / (1u64 << 31) as f64 - 0.5
+    };
+    let mut pts = Vec::new();
+    for a in 0..16 {
+        for b in 0..12 {
+            pts.push(((a as f64 + 0.4 * rnd()) * DX, (b as f64 + 0.4 * rnd()) * DX));
+        }
+    }
+    let mut s = build(&pts, Periodicity::none());
+    detect_all(&mut s);
+    let n = s.p.len();
+    let dp: Vec<f64> = (0..n)
+        .map(|i| if s.p.is_free_surface(i) { 0.0 } else { rnd() })
+        .collect();
+    let m = isph::scheme::pressure_matrix(&s.p, &s.lists, &s.geo, None);
+    let mut adp = vec![0.0; n];
+    m.a.spmv(&dp, &mut adp);
+    let (mut gx, mut gy) = (vec![0.0; n], vec![0.0; n]);
+    operators::gradient(&dp, &s.p.vol, &s.lists, &s.geo, &mut gx, &mut gy);
+    add_air_pressure(&s.p, &s.lists, &s.geo, &dp, None, &mut gx, &mut gy);
+    let mut plain = vec![0.0; n];
+    operators::laplacian(&dp, &s.p.vol, &s.lists, &s.geo, &mut plain);
+    let (mut rows, mut largest_air) = (0, 0.0_f64);
+    for i in 0..n {
+        let beside = !s.p.is_free_surface(i)
+            && s.lists
+                .of(i)
+                .iter()
+                .any(|q| s.p.is_free_surface(q.j as usize));
+        if !beside {
+            continue;
+        }
+        let mut sum = 0.0;
+        for q in s.lists.of(i) {
+            let j = q.j as usize;
+            let w = q.f * s.p.vol[j];
+            sum += w * (dp[j] - dp[i] - q.dx * gx[i] - q.dy * gy[i]);
+        }
+        let expected = -2.0 * s.geo.lap_l[i] * sum;
+        // Sums of ~20 terms of size |dp| / dx^2 = 400 to round-off: 1e-9 relative.
+        let scale = 1e-9 * 400.0 * 20.0;
+        assert!(
+            (adp[i] - expected).abs() < scale,
+            "({:.3}, {:.3}): matrix {} against {expected}",
+            s.p.x[i],
+            s.p.y[i],
+            adp[i]
+        );
+        largest_air = largest_air.max((expected + plain[i]).abs() / expected.abs().max(1.0));
+        rows += 1;
+    }
+    assert!(rows > 40, "{rows} rows beside the surface");
+    // The air's part is not small on these rows (the test would pass a plain row
+    // otherwise): at least a tenth of the row's value somewhere.
+    assert!(largest_air > 0.1, "largest share of the air {largest_air}");
+}

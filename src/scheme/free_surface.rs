@@ -240,6 +240,54 @@ fn linear_estimate(p: &Particles, lists: &NeighbourLists, f: &[f64], i: usize) -
     lu.solve(&r).map(|c| c[0])
 }
 
+/// The air in the pressure equation's row of particle i: kappa_i = a_i . b_i, with
+/// a_i = sum_j F_ij V_j x_ij (the raw kernel-gradient sum, F_ij > 0) and b_i = G_i a_i
+/// the Laplacian's own first-order vector (`Geometry::b`), where [`add_air_pressure`]
+/// counts the air in the gradient of row i (fluid off the surface beside a surface
+/// particle; 0 elsewhere).
+///
+/// Schwaiger's Laplacian (eq. 5, see `operators::laplacian_coeff`) is
+/// lap f_i = 2 L_i sum_j F_ij V_j [f_j - f_i - x_ij . grad f_i] with the corrected
+/// gradient in its first-order term. With the gradient that counts the air,
+/// grad f_i + (f_i - f_a) b_i, the row gains -2 L_i kappa_i (f_i - f_a): the air at f_a
+/// enters the Laplacian as it enters the gradient. For the increment dp the air's value
+/// is 0 (as in the correction, `add_air_pressure` with no ambient), so the row of
+/// -lap dp gains 2 L_i kappa_i on its diagonal only; a hydrostatic p, equal to its air
+/// value f_a there, is unchanged.
+///
+/// Why (issue 8): without it the gradient of the correction (eq. 12) sees the air as a
+/// Dirichlet value p_a, the pressure equation (eq. 11) sees the cut support as a
+/// Neumann boundary, and the projection's response D G to a pressure mode on the rows
+/// beside the surface is stronger than the Laplacian that solves for it. In the
+/// validation dam break (dx = 0.02, t = 1.66) a pocket of air under the front's toe,
+/// its lower rim interior rows beside one or two surface particles, carried such a mode:
+/// the one-step map p^n -> p^{n+1} (positions, flags and u^n held) had the dominant
+/// eigenvalue z = -1.39 to -1.61 on the rim rows and the walls under them
+/// (`examples/dam_mode.rs`; p 1.3, -4.9, 17, -43, 89 on consecutive steps in the run,
+/// which stopped at t = 1.73). With this term the same states give z = 0.67 to 0.77.
+/// Interior rows with a cut support and no surface neighbour, whose gradient takes the
+/// neighbours' linear estimate as the air, are not given the matching term (not
+/// measured; it would couple the row to its neighbours through the fit's weights).
+pub fn air_in_laplacian(p: &Particles, lists: &NeighbourLists, geo: &Geometry, i: usize) -> f64 {
+    if p.kind[i] != Kind::Fluid || p.is_free_surface(i) {
+        return 0.0;
+    }
+    let (mut ax, mut ay) = (0.0, 0.0);
+    let mut sees = false;
+    for q in lists.of(i) {
+        let j = q.j as usize;
+        let w = q.f * p.vol[j];
+        ax += w * q.dx;
+        ay += w * q.dy;
+        sees |= matches!(p.kind[j], Kind::Fluid | Kind::Outlet) && p.is_free_surface(j);
+    }
+    if !sees {
+        return 0.0;
+    }
+    let [bx, by] = geo.b[i];
+    ax * bx + ay * by
+}
+
 /// The pressure gradient beside a free surface: the part of the support cut off by the
 /// surface is air, at the ambient pressure plus the static head (section 2.4's p = 0).
 ///

@@ -114,6 +114,12 @@ pub fn pressure_matrix_into(
                 e.push((c as u32, -w));
             }
         }
+        // The air beside a free surface, as the correction's gradient counts it
+        // (`free_surface::air_in_laplacian`); Schwaiger rows only (a consistent row's
+        // first-order term is its own, and such rows beside the surface keep theirs).
+        if !geo.lap_consistent[i] {
+            diag += k * free_surface::air_in_laplacian(pp, lists, geo, i);
+        }
         e.push((i as u32, diag));
     };
     assemble_into(n, row, &mut m.a, assembly);
