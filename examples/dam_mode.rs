@@ -66,12 +66,6 @@ fn main() {
                 }
             }
             b.dummies(&mut s, &ctx);
-            if std::env::var("PROBE_PPEAIR").is_ok() {
-                std::env::set_var("PPEAIR", "1");
-            }
-            if let Ok(v) = std::env::var("PROBE_RCX") {
-                std::env::set_var("RCX", v);
-            }
             let base = s.particles.clone();
             println!("probe at step {} t {:.4} dt {:.3e}", sim.step, sim.t, dt);
             probe(&mut b, &mut s, &ctx, &base, iters);
@@ -141,7 +135,6 @@ fn probe(
         v[i] = ((seed >> 33) as f64 / (1u64 << 31) as f64) - 0.5;
     }
     let norm = |v: &[f64]| rows.iter().map(|&i| v[i] * v[i]).sum::<f64>().sqrt();
-    let mut z = 0.0;
     let mut prev: Vec<f64> = v.clone();
     for it in 0..iters {
         let nv = norm(&v);
@@ -156,14 +149,12 @@ fn probe(
         }
         let rq: f64 = rows.iter().map(|&i| v[i] * jv[i]).sum();
         let ratio = norm(&jv);
-        z = rq;
         if it % 5 == 0 || it + 1 == iters {
             println!("  iter {it}: v.Jv {rq:.4} |Jv| {ratio:.4}");
         }
         prev.copy_from_slice(&v);
         v = jv;
     }
-    let _ = z;
     // The mode: the last normalised iterate.
     let p = base;
     let mut top: Vec<usize> = rows.clone();

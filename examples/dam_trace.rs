@@ -171,6 +171,30 @@ fn main() {
         if let (Some(id), true) = (track, std::env::var("MU").is_ok()) {
             mu_rows(&s, id);
         }
+        if let Ok(k) = std::env::var("SNAP") {
+            // SNAP=STEP writes every particle at that step (after detection, before the
+            // predictor) to snap-STEP.csv: id, kind, x, y, u, v, p^n, free surface, lambda.
+            if k.split(',').any(|k| k == sim.step.to_string()) {
+                let p = &*s.particles;
+                let mut out = String::from("id,kind,x,y,u,v,p,fs,lam,nb\n");
+                for i in 0..n {
+                    out.push_str(&format!(
+                        "{},{:?},{},{},{},{},{},{},{},{}\n",
+                        p.id[i],
+                        p.kind[i],
+                        p.x[i],
+                        p.y[i],
+                        p.u[i],
+                        p.v[i],
+                        p.p[i],
+                        p.is_free_surface(i) as u8,
+                        isph::operators::min_eigenvalue(&s.geo.m[i]),
+                        s.lists.of(i).len()
+                    ));
+                }
+                std::fs::write(format!("snap-{}.csv", sim.step), out).unwrap();
+            }
+        }
         b.predictor(&mut s, &ctx).unwrap();
         let s2 = snap(s.particles); // u*
         if let (Some(id), true) = (track, std::env::var("WDIV").is_ok()) {

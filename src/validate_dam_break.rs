@@ -82,6 +82,9 @@ pub struct Run {
     pub failure: Option<String>,
     /// A fluid particle crossed a wall (the failure says which).
     pub escaped: bool,
+    /// Fluid particles that left through the open top (removed; the run went on).
+    #[serde(default)]
+    pub left_open: usize,
     pub wall_seconds: f64,
     pub samples: Vec<Sample>,
     /// Largest relative change of the particle volume sum over every step.
@@ -191,6 +194,7 @@ pub fn run_one(dx: f64, opts: &Options) -> std::result::Result<Run, String> {
     let v0 = samples[0].volume;
     let (mut max_dv, mut max_near, mut min_wd) = (0.0f64, 0usize, f64::INFINITY);
     let (mut failure, mut escaped) = (None, false);
+    let mut left_open = 0;
     let mut t_impact: Option<f64> = None;
     let mut pictures = Vec::new();
     let mut pending: Vec<f64> = PICTURE_T.to_vec();
@@ -202,6 +206,7 @@ pub fn run_one(dx: f64, opts: &Options) -> std::result::Result<Run, String> {
             Ok(st) => {
                 max_dv = max_dv.max((st.fluid_volume / v0 - 1.0).abs());
                 max_near = max_near.max(st.near_wall);
+                left_open += st.left_open;
                 min_wd = min_wd.min(st.min_wall_distance);
             }
             Err(e) => {
@@ -257,6 +262,7 @@ pub fn run_one(dx: f64, opts: &Options) -> std::result::Result<Run, String> {
         t_reached: sim.t,
         failure,
         escaped,
+        left_open,
         wall_seconds: start.elapsed().as_secs_f64(),
         samples,
         max_volume_change: max_dv,
@@ -436,9 +442,11 @@ pub fn criteria(runs: &[Run], mm: &RefSeries) -> Vec<Criterion> {
         });
         c.push(Criterion {
             name: format!("no particle escaping (dx = {})", r.dx),
-            pass: !r.escaped,
+            pass: !r.escaped && r.left_open == 0,
             value: if r.escaped {
                 r.failure.clone().unwrap_or_default()
+            } else if r.left_open > 0 {
+                format!("{} left through the open top (removed)", r.left_open)
             } else {
                 "none".into()
             },
@@ -762,6 +770,7 @@ mod tests {
             t_reached: 4.0 / k,
             failure: None,
             escaped: false,
+            left_open: 0,
             wall_seconds: 1.0,
             samples,
             max_volume_change: 0.0,

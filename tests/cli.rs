@@ -20,7 +20,7 @@ const STEPS_HEADER: &str = "step,t,dt,particles,fluid_particles,free_surface,vis
 viscous_u_residual,viscous_v_iters,viscous_v_residual,pressure_iters,pressure_residual,\
 max_div,max_speed,fluid_volume,near_wall,min_wall_distance,splits,merges,volume_before,\
 volume_after_split,volume_after_merge,momentum_x_before,momentum_y_before,\
-momentum_x_after_split,momentum_y_after_split,momentum_x_after_merge,momentum_y_after_merge";
+momentum_x_after_split,momentum_y_after_split,momentum_x_after_merge,momentum_y_after_merge,left_open";
 
 fn summary(out: &Path) -> serde_json::Value {
     let text = fs::read_to_string(out.join("summary.json")).unwrap();
@@ -61,7 +61,7 @@ fn run_writes_every_output() {
     assert_eq!(header.join(","), STEPS_HEADER);
     assert_eq!(rows.len(), 10);
     for (k, row) in rows.iter().enumerate() {
-        assert_eq!(row.len(), 28);
+        assert_eq!(row.len(), 29);
         assert_eq!(row[0], (k + 1) as f64, "step column");
         assert!(row[2] > 0.0, "dt > 0");
         assert_eq!(row[4], 96.0, "fluid particles");
@@ -70,6 +70,7 @@ fn run_writes_every_output() {
         // A tank at rest: fluid laid half a spacing (0.025) off the walls stays clear of
         // a quarter spacing, and the nearest is within a spacing of the wall line.
         assert_eq!(row[15], 0.0, "fluid particles nearer a wall than dx/4");
+        assert_eq!(row[28], 0.0, "fluid particles out through the open top");
         assert!(
             row[16] > 0.0125 && row[16] < 0.05,
             "min wall distance {}",

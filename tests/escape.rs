@@ -1,5 +1,6 @@
 //! A fluid particle that crosses a wall stops the run (StepError::Escaped), and the
-//! message names the wall it crossed: left, right, bottom, an open side, or a body.
+//! message names the wall it crossed: left, right, bottom, or a body. One that leaves
+//! through an open side is removed and counted, and the run goes on (issue 8).
 
 use isph::config::parse_case;
 use isph::particles::Kind;
@@ -55,7 +56,6 @@ fn escape_message_names_the_wall() {
         (1.0, -0.22, 0.52, "left wall"),
         (1.0, 1.22, 0.52, "right wall"),
         (1.0, 0.52, -0.22, "bottom wall"),
-        (1.5, 0.52, 1.62, "top side (Open)"),
     ] {
         let msg = escape_at(&mut tank(depth, ""), x, y);
         assert!(
@@ -71,4 +71,40 @@ fn escape_into_a_body_names_the_body() {
     // Near the centre of the cylinder: 0.27 inside its surface, more than the slack dx.
     let msg = escape_at(&mut tank(1.0, body), 0.52, 0.52);
     assert!(msg.contains("through the surface of body 1 at ("), "{msg}");
+}
+
+/// Splash thrown out through the open top leaves the domain: the particle is removed at
+/// the step boundary and counted in the step's statistics (`steps.csv`, `left_open`),
+/// and the run goes on; the dummies' links still point at their boundary particles.
+/// Without the removal the same particle stopped the run with "left the domain through
+/// the top side (Open)".
+#[test]
+fn a_particle_through_the_open_top_is_removed_and_counted() {
+    let mut sim = tank(1.5, "");
+    let p = &mut sim.particles;
+    let fluid = p.count(Kind::Fluid);
+    let i = (0..p.len()).find(|&i| p.kind[i] == Kind::Fluid).unwrap();
+    // 0.12 above the top at y = 1.5: more than the slack of one spacing (0.1).
+    p.x[i] = 0.52;
+    p.y[i] = 1.62;
+    let id = p.id[i];
+    let st = sim.advance().expect("the run goes on");
+    assert_eq!(st.left_open, 1);
+    let p = &sim.particles;
+    assert_eq!(p.count(Kind::Fluid), fluid - 1);
+    assert!(!(0..p.len()).any(|k| p.kind[k] == Kind::Fluid && p.id[k] == id));
+    for k in 0..p.len() {
+        if p.kind[k].is_dummy() {
+            let b = p.link[k] as usize;
+            assert_eq!(p.kind[b], Kind::Wall, "dummy {k}");
+            // A dummy sits on its boundary particle's normal, within the dummy layers.
+            let d = (p.x[k] - p.x[b]).hypot(p.y[k] - p.y[b]);
+            assert!(
+                d > 0.0 && d < 0.5,
+                "dummy {k} {d} from its boundary particle"
+            );
+        }
+    }
+    // The next step counts nothing more.
+    assert_eq!(sim.advance().unwrap().left_open, 0);
 }

@@ -210,7 +210,10 @@ pub enum Side {
     Wall,
     /// Periodic: the opposite side must be periodic too.
     Periodic,
-    /// Nothing: the fluid may end there with a free surface.
+    /// Nothing: the fluid may end there with a free surface. Fluid that leaves through
+    /// it (more than one spacing past the side: splash thrown out through an open top)
+    /// is removed at the end of the step and counted: `steps.csv` column `left_open`,
+    /// and a warning in the log. Through a wall the run stops instead.
     Open,
     /// Inlet by particle melting (left side only), see `[inlet]`.
     Inlet,

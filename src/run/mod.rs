@@ -206,6 +206,15 @@ impl Run<'_> {
             let t_before = self.sim.t;
             match self.sim.advance() {
                 Ok(st) => {
+                    if st.left_open > 0 {
+                        log::warn!(
+                            "step {} (t = {:.6}): {} fluid particle(s) left through an open side and were removed ({} fluid particles remain)",
+                            st.step,
+                            st.t,
+                            st.left_open,
+                            self.sim.particles.count(crate::particles::Kind::Fluid)
+                        );
+                    }
                     // The logs, and the first body's Cd and Cl after the step for the
                     // progress display.
                     let first = self.logs.record(&st, &self.sim)?;

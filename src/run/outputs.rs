@@ -71,6 +71,9 @@ pub struct StepRow {
     pub momentum_x_after_merge: f64,
     #[serde(serialize_with = "real")]
     pub momentum_y_after_merge: f64,
+    /// Fluid particles that left through an open side this step and were removed
+    /// (`Simulation::remove_through_open_sides`).
+    pub left_open: usize,
 }
 
 impl StepRow {
@@ -105,6 +108,7 @@ impl StepRow {
             momentum_y_after_split: st.refine.after_split.momentum[1],
             momentum_x_after_merge: st.refine.after_merge.momentum[0],
             momentum_y_after_merge: st.refine.after_merge.momentum[1],
+            left_open: st.left_open,
         }
     }
 }
@@ -429,7 +433,8 @@ mod tests {
 
     /// The headers of `steps.csv` and `timings.csv` are the row structs' field names, in
     /// the order of the logs of earlier runs (a resumed run checks the header it finds);
-    /// the split and merge columns of issue 10 come after the earlier ones.
+    /// the split and merge columns of issue 10 come after the earlier ones, the count of
+    /// particles that left through an open side (issue 8) after those.
     #[test]
     fn log_headers_are_the_row_fields() {
         assert_eq!(
@@ -439,7 +444,7 @@ mod tests {
              pressure_residual,max_div,max_speed,fluid_volume,near_wall,min_wall_distance,\
              splits,merges,volume_before,volume_after_split,volume_after_merge,\
              momentum_x_before,momentum_y_before,momentum_x_after_split,\
-             momentum_y_after_split,momentum_x_after_merge,momentum_y_after_merge"
+             momentum_y_after_split,momentum_x_after_merge,momentum_y_after_merge,left_open"
         );
         assert_eq!(
             header_of::<TimingRow>().unwrap().join(","),

@@ -343,8 +343,11 @@ fn check_finite(p: &Particles, stage: &'static str, f: &[f64]) -> Result<(), Ste
     Ok(())
 }
 
-/// Fluid particles must stay inside the domain (walls are on its edges; an open side
-/// lets the fluid rise, but not past the domain's extent).
+/// Fluid particles must stay inside the domain: walls are on its edges, and one that
+/// crosses a wall, an inlet or outlet side or a body stops the run. Through an open side
+/// the fluid may leave (splash thrown out through an open top): such particles are not
+/// an error here; the host removes and counts them after the step
+/// (`Simulation::remove_through_open_sides`).
 fn check_inside(p: &Particles, ctx: &StepContext<'_>) -> Result<(), StepError> {
     let d = &ctx.case.domain;
     let period = ctx.period;
@@ -367,6 +370,7 @@ fn check_inside(p: &Particles, ctx: &StepContext<'_>) -> Result<(), StepError> {
             (p.x[i] - centre[0]).hypot(p.y[i] - centre[1]) < 0.5 * diameter - e
         });
         let wall = match (side.iter().find(|s| s.0), body) {
+            (Some((_, _, crate::config::Side::Open)), None) => continue,
             (Some((_, s, crate::config::Side::Wall)), _) => format!("{s} wall"),
             (Some((_, s, kind)), _) => format!("{s} side ({kind:?})"),
             (None, Some(b)) => format!("surface of body {}", b + 1),

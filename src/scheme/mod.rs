@@ -65,6 +65,9 @@ pub struct StepStats {
     /// (src/diagnostics/wall_distance.rs).
     pub near_wall: usize,
     pub min_wall_distance: f64,
+    /// Fluid particles that left through an open side this step, removed
+    /// (`Simulation::remove_through_open_sides`).
+    pub left_open: usize,
     /// The split and merge pass at the end of the step (section 2.8): counts, and the
     /// fluid volume and momentum before and after each half.
     pub refine: refine::RefineStats,
@@ -405,6 +408,51 @@ impl Simulation {
         stats
     }
 
+    /// Fluid particles beyond an open side of the domain by more than the position
+    /// check's slack (one spacing) have left it: splash thrown out through an open top.
+    /// An open side is nothing, so nothing brings them back; they are removed at the
+    /// step boundary (links of the dummies renumbered, the backend told as after the
+    /// split and merge pass) and counted: `steps.csv` (`left_open`) and a line in the
+    /// log. A particle through a wall, an inlet or outlet side or a body still stops
+    /// the run (`StepError::Escaped`).
+    fn remove_through_open_sides(&mut self) -> usize {
+        use crate::config::Side;
+        let d = &self.case.domain;
+        let (e, per, p) = (self.params.dx, &self.period, &self.particles);
+        let gone = |i: usize| {
+            let (x, y) = (p.x[i], p.y[i]);
+            p.kind[i] == Kind::Fluid
+                && ((!per.periodic_x
+                    && ((d.left == Side::Open && x < d.x[0] - e)
+                        || (d.right == Side::Open && x > d.x[1] + e)))
+                    || (!per.periodic_y
+                        && ((d.bottom == Side::Open && y < d.y[0] - e)
+                            || (d.top == Side::Open && y > d.y[1] + e))))
+        };
+        let n = p.len();
+        let count = (0..n).filter(|&i| gone(i)).count();
+        if count == 0 {
+            return 0;
+        }
+        let mut kept = Particles::default();
+        let mut map = vec![crate::particles::NO_LINK; n];
+        for i in 0..n {
+            if !gone(i) {
+                map[i] = kept.push_from(p, i) as u32;
+            }
+        }
+        for l in kept.link.iter_mut() {
+            if *l != crate::particles::NO_LINK {
+                // Links point at boundary particles, which are never removed.
+                *l = map[*l as usize];
+            }
+        }
+        self.particles = kept;
+        let (b, mut s, ctx) = self.parts(0.0);
+        b.resized(&mut s, &ctx);
+        count
+    }
+
     /// The time step, or the error that stops a run whose step collapsed.
     fn checked_time_step(&mut self) -> Result<f64, StepError> {
         let (dt, bound) = self.time_step_and_bound();
@@ -461,9 +509,11 @@ impl Simulation {
         checked?;
         self.t += dt;
         self.step += 1;
+        let left_open = self.remove_through_open_sides();
         let refine = self.refine();
         Ok(StepStats {
             refine,
+            left_open,
             near_wall: totals.near_wall,
             min_wall_distance: totals.min_wall_distance,
             step: self.step,
