@@ -100,16 +100,14 @@ impl Binning {
         let start = gpu.storage_u32("cell start", n_cells + 1);
         let fill = gpu.storage_u32("cell fill", n_cells);
         let order = gpu.storage_u32("order", n);
-        if n > 0 {
-            gpu.run(
-                &self.cell_count,
-                &[xy[0], xy[1], &geom, &dims, &cells, &start],
-                n,
-            )?;
-            self.scan(gpu, &start, n_cells + 1)?;
-            gpu.run(&self.scatter, &[&cells, &start, &fill, &order], n)?;
-            self.sort_cells(gpu, &start, &order, n_cells)?;
-        }
+        gpu.run(
+            &self.cell_count,
+            &[xy[0], xy[1], &geom, &dims, &cells, &start],
+            n,
+        )?;
+        self.scan(gpu, &start, n_cells + 1)?;
+        gpu.run(&self.scatter, &[&cells, &start, &fill, &order], n)?;
+        self.sort_cells(gpu, &start, &order, n_cells)?;
         Ok(DeviceGrid {
             start,
             order,

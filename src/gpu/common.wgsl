@@ -13,7 +13,7 @@
 // This file is the prelude of every operator kernel (src/gpu/operators.rs puts it before
 // each kernel's own file, one shader module per kernel, since kernels bind different
 // arrays at the same slots): the lists at bindings 0-2 and the volumes at 3. A kernel
-// uses at most 8 storage buffers (the WebGPU default limit per stage).
+// uses at most gpu::STORAGE_BUFFERS storage buffers (rhie_chow.wgsl, 14).
 
 @group(0) @binding(0) var<storage, read> row: array<u32>;
 @group(0) @binding(1) var<storage, read> nbr: array<u32>;

@@ -30,10 +30,15 @@
 //! sessions: [`STAGES`] lists each stage and what it still needs, and
 //! [`crate::scheme::select`] refuses `--backend gpu` with the first missing stage.
 
+pub mod assembly;
 pub mod binning;
+pub mod krylov;
+pub mod lists;
 pub mod operators;
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod tests_stages;
 
 use std::fmt;
 
@@ -164,6 +169,11 @@ impl std::error::Error for GpuError {}
 /// Threads per workgroup of every kernel (the WGSL's `@workgroup_size`).
 pub const WORKGROUP: u32 = 64;
 
+/// The most storage buffers a kernel binds (`rhie_chow.wgsl`), above WebGPU's default
+/// of 8 per stage: [`Gpu::open`] asks the adapter for its own limits and refuses one
+/// with fewer (Vulkan drivers of GPUs and lavapipe have far more).
+pub const STORAGE_BUFFERS: u32 = 14;
+
 /// An open f64 device and its queue.
 pub struct Gpu {
     device: wgpu::Device,
@@ -189,6 +199,15 @@ impl Gpu {
         };
         let a = &all[k];
         let limits = a.limits();
+        if limits.max_storage_buffers_per_shader_stage < STORAGE_BUFFERS {
+            return Err(GpuError::Device {
+                adapter: rep.name.clone(),
+                reason: format!(
+                    "{} storage buffers per shader stage, the kernels bind up to {STORAGE_BUFFERS}",
+                    limits.max_storage_buffers_per_shader_stage
+                ),
+            });
+        }
         let desc = wgpu::DeviceDescriptor {
             label: Some("isph"),
             required_features: wgpu::Features::SHADER_F64,
@@ -257,12 +276,43 @@ impl Gpu {
         self.download(buffer, 4 * len as u64)
     }
 
+    /// The u32 at index `k` of `buffer` (waits for the queue): a row pointer's total.
+    pub fn download_u32_at(&self, buffer: &wgpu::Buffer, k: usize) -> u32 {
+        self.download_from(buffer, 4 * k as u64, 4)[0]
+    }
+
+    /// Copy the first `len` f64 of `from` into `to` (queued).
+    pub fn copy_f64(&self, from: &wgpu::Buffer, to: &wgpu::Buffer, len: usize) {
+        if len == 0 {
+            return;
+        }
+        let mut enc = self.device.create_command_encoder(&Default::default());
+        enc.copy_buffer_to_buffer(from, 0, to, 0, 8 * len as u64);
+        self.queue.submit([enc.finish()]);
+    }
+
+    /// Zero all of `buffer` (queued).
+    pub fn clear(&self, buffer: &wgpu::Buffer) {
+        let mut enc = self.device.create_command_encoder(&Default::default());
+        enc.clear_buffer(buffer, 0, None);
+        self.queue.submit([enc.finish()]);
+    }
+
     /// A zeroed storage buffer of `len` u32.
     pub fn storage_u32(&self, label: &str, len: usize) -> wgpu::Buffer {
         self.buffer(label, 4 * len as u64, 4)
     }
 
     fn download<T: bytemuck::Pod>(&self, buffer: &wgpu::Buffer, bytes: u64) -> Vec<T> {
+        self.download_from(buffer, 0, bytes)
+    }
+
+    fn download_from<T: bytemuck::Pod>(
+        &self,
+        buffer: &wgpu::Buffer,
+        offset: u64,
+        bytes: u64,
+    ) -> Vec<T> {
         if bytes == 0 {
             return Vec::new();
         }
@@ -273,7 +323,7 @@ impl Gpu {
             mapped_at_creation: false,
         });
         let mut enc = self.device.create_command_encoder(&Default::default());
-        enc.copy_buffer_to_buffer(buffer, 0, &staging, 0, bytes);
+        enc.copy_buffer_to_buffer(buffer, offset, &staging, 0, bytes);
         self.queue.submit([enc.finish()]);
         let slice = staging.slice(..);
         let (tx, rx) = std::sync::mpsc::channel();
@@ -337,13 +387,17 @@ impl Gpu {
     /// Dispatch `kernel` with (at least) one thread per index in `0..threads`, in whole
     /// workgroups, buffer k bound at
     /// `@binding(k)` of group 0 (in the order of `buffers`). Queued, not waited for:
-    /// a later [`Gpu::download_f64`] waits.
+    /// a later [`Gpu::download_f64`] waits. Nothing is dispatched for no threads (an
+    /// empty particle set), so callers need no guard of their own.
     pub fn run(
         &self,
         kernel: &Kernel,
         buffers: &[&wgpu::Buffer],
         threads: usize,
     ) -> Result<(), GpuError> {
+        if threads == 0 {
+            return Ok(());
+        }
         let groups = threads.div_ceil(kernel.workgroup as usize);
         let max = self.max_workgroups as usize;
         if groups > max {

@@ -8,6 +8,7 @@
 //! | `gradient.wgsl` | [`crate::operators::gradient`] | eq. (3) |
 //! | `divergence.wgsl` | [`crate::operators::divergence`] | eq. (3) |
 //! | `laplacian.wgsl` | [`crate::operators::laplacian`] (Schwaiger rows) | eqs. (3), (5) |
+//! | `rhie_chow.wgsl` | [`crate::operators::rhie_chow_divergence`] (Schwaiger rows) | eqs. (24)-(26) |
 //!
 //! Each does its CPU twin's arithmetic in the same order, so the results differ by
 //! round-off only: the driver may contract a*b + c into a fused multiply-add, which the
@@ -26,10 +27,10 @@ fn kernel(gpu: &Gpu, body: &str, entry: &str) -> Result<Kernel, GpuError> {
 
 /// Host neighbour lists on the device, in one compressed-row array (see common.wgsl).
 pub struct DeviceLists {
-    row: wgpu::Buffer,
-    nbr: wgpu::Buffer,
-    pair: wgpu::Buffer,
-    n: usize,
+    pub(super) row: wgpu::Buffer,
+    pub(super) nbr: wgpu::Buffer,
+    pub(super) pair: wgpu::Buffer,
+    pub(super) n: usize,
 }
 
 impl DeviceLists {
@@ -62,6 +63,18 @@ impl DeviceLists {
 
     pub fn is_empty(&self) -> bool {
         self.n == 0
+    }
+
+    /// The lists back on the host, as (row pointer, neighbours, pairs (dx, dy, F)) in
+    /// this layout: what the tests compare with the host's [`NeighbourLists`].
+    pub fn download(&self, gpu: &Gpu) -> (Vec<u32>, Vec<u32>, Vec<f64>) {
+        let row = gpu.download_u32(&self.row, self.n + 1);
+        let pairs = row[self.n] as usize;
+        (
+            row,
+            gpu.download_u32(&self.nbr, pairs),
+            gpu.download_f64(&self.pair, 3 * pairs),
+        )
     }
 }
 
@@ -111,12 +124,24 @@ impl DeviceGeometry {
     }
 }
 
+/// The fields of the Rhie-Chow divergence on the device: [`crate::operators::RhieChow`].
+pub struct DeviceRhieChow<'a> {
+    pub u: &'a wgpu::Buffer,
+    pub v: &'a wgpu::Buffer,
+    pub p: &'a wgpu::Buffer,
+    /// grad p^n (eq. 3).
+    pub gpx: &'a wgpu::Buffer,
+    pub gpy: &'a wgpu::Buffer,
+    pub dt: f64,
+}
+
 /// The compiled operator kernels.
 pub struct Operators {
     correction: Kernel,
     gradient: Kernel,
     divergence: Kernel,
     laplacian: Kernel,
+    rhie_chow: Kernel,
 }
 
 impl Operators {
@@ -126,6 +151,7 @@ impl Operators {
             gradient: kernel(gpu, include_str!("gradient.wgsl"), "gradient")?,
             divergence: kernel(gpu, include_str!("divergence.wgsl"), "divergence")?,
             laplacian: kernel(gpu, include_str!("laplacian.wgsl"), "laplacian")?,
+            rhie_chow: kernel(gpu, include_str!("rhie_chow.wgsl"), "rhie_chow_divergence")?,
         })
     }
 
@@ -144,19 +170,17 @@ impl Operators {
             lap_l: gpu.storage("lap_l", n),
             n,
         };
-        if n > 0 {
-            let bufs = [
-                &lists.row,
-                &lists.nbr,
-                &lists.pair,
-                vol,
-                &geo.m,
-                &geo.g,
-                &geo.b,
-                &geo.lap_l,
-            ];
-            gpu.run(&self.correction, &bufs, n)?;
-        }
+        let bufs = [
+            &lists.row,
+            &lists.nbr,
+            &lists.pair,
+            vol,
+            &geo.m,
+            &geo.g,
+            &geo.b,
+            &geo.lap_l,
+        ];
+        gpu.run(&self.correction, &bufs, n)?;
         Ok(geo)
     }
 
@@ -171,19 +195,17 @@ impl Operators {
     ) -> Result<[wgpu::Buffer; 2], GpuError> {
         let n = lists.n;
         let (gx, gy) = (gpu.storage("gx", n), gpu.storage("gy", n));
-        if n > 0 {
-            let bufs = [
-                &lists.row,
-                &lists.nbr,
-                &lists.pair,
-                vol,
-                &geo.g,
-                f,
-                &gx,
-                &gy,
-            ];
-            gpu.run(&self.gradient, &bufs, n)?;
-        }
+        let bufs = [
+            &lists.row,
+            &lists.nbr,
+            &lists.pair,
+            vol,
+            &geo.g,
+            f,
+            &gx,
+            &gy,
+        ];
+        gpu.run(&self.gradient, &bufs, n)?;
         Ok([gx, gy])
     }
 
@@ -198,19 +220,17 @@ impl Operators {
     ) -> Result<wgpu::Buffer, GpuError> {
         let n = lists.n;
         let out = gpu.storage("div", n);
-        if n > 0 {
-            let bufs = [
-                &lists.row,
-                &lists.nbr,
-                &lists.pair,
-                vol,
-                &geo.g,
-                uv[0],
-                uv[1],
-                &out,
-            ];
-            gpu.run(&self.divergence, &bufs, n)?;
-        }
+        let bufs = [
+            &lists.row,
+            &lists.nbr,
+            &lists.pair,
+            vol,
+            &geo.g,
+            uv[0],
+            uv[1],
+            &out,
+        ];
+        gpu.run(&self.divergence, &bufs, n)?;
         Ok(out)
     }
 
@@ -225,19 +245,50 @@ impl Operators {
     ) -> Result<wgpu::Buffer, GpuError> {
         let n = lists.n;
         let out = gpu.storage("lap", n);
-        if n > 0 {
-            let bufs = [
-                &lists.row,
-                &lists.nbr,
-                &lists.pair,
-                vol,
-                &geo.b,
-                &geo.lap_l,
-                f,
-                &out,
-            ];
-            gpu.run(&self.laplacian, &bufs, n)?;
-        }
+        let bufs = [
+            &lists.row,
+            &lists.nbr,
+            &lists.pair,
+            vol,
+            &geo.b,
+            &geo.lap_l,
+            f,
+            &out,
+        ];
+        gpu.run(&self.laplacian, &bufs, n)?;
+        Ok(out)
+    }
+
+    /// [`crate::operators::rhie_chow_divergence`] (eqs. 24-26) of `rc`, Schwaiger's
+    /// rows (the filter's weights are the pressure matrix's).
+    pub fn rhie_chow_divergence(
+        &self,
+        gpu: &Gpu,
+        lists: &DeviceLists,
+        vol: &wgpu::Buffer,
+        geo: &DeviceGeometry,
+        rc: &DeviceRhieChow<'_>,
+    ) -> Result<wgpu::Buffer, GpuError> {
+        let n = lists.n;
+        let out = gpu.storage("rhie-chow div", n);
+        let dt = gpu.upload_f64("dt", &[rc.dt]);
+        let bufs = [
+            &lists.row,
+            &lists.nbr,
+            &lists.pair,
+            vol,
+            &geo.g,
+            &geo.b,
+            &geo.lap_l,
+            rc.u,
+            rc.v,
+            rc.p,
+            rc.gpx,
+            rc.gpy,
+            &dt,
+            &out,
+        ];
+        gpu.run(&self.rhie_chow, &bufs, n)?;
         Ok(out)
     }
 }

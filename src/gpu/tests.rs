@@ -40,7 +40,7 @@ fn device() -> &'static Result<Gpu, String> {
 
 /// The test device, or `None` after saying plainly that `test` was skipped; panics
 /// instead when `ISPH_REQUIRE_GPU` is set (CI).
-fn gpu_or_skip(test: &str) -> Option<&'static Gpu> {
+pub(super) fn gpu_or_skip(test: &str) -> Option<&'static Gpu> {
     // Straight to stderr: the harness captures only print!/eprint!.
     let mut err = std::io::stderr();
     match device() {
@@ -58,21 +58,21 @@ fn gpu_or_skip(test: &str) -> Option<&'static Gpu> {
     }
 }
 
-const U: f64 = f64::EPSILON / 2.0;
+pub(super) const U: f64 = f64::EPSILON / 2.0;
 
 /// gamma(n) = n u / (1 - n u) (Higham, lemma 3.1).
-fn gamma(n: usize) -> f64 {
+pub(super) fn gamma(n: usize) -> f64 {
     let nu = n as f64 * U;
     nu / (1.0 - nu)
 }
 
 /// The test particle set, with the CPU geometry (Schwaiger's Laplacian).
-fn patch() -> verify::Patch {
+pub(super) fn patch() -> verify::Patch {
     verify::patch(40, Lattice::Perturbed, 7)
 }
 
 /// Assert |gpu - cpu| <= bound elementwise; returns the largest ratio (for the log).
-fn check(what: &str, gpu: &[f64], cpu: &[f64], bound: &[f64]) -> f64 {
+pub(super) fn check(what: &str, gpu: &[f64], cpu: &[f64], bound: &[f64]) -> f64 {
     assert_eq!(gpu.len(), cpu.len(), "{what}: length");
     let mut worst: f64 = 0.0;
     for i in 0..cpu.len() {
@@ -239,7 +239,7 @@ fn correction_matrices_match_the_cpu() {
 }
 
 /// A smooth field with no symmetry the lattice could hide a wrong index behind.
-fn field(x: f64, y: f64) -> f64 {
+pub(super) fn field(x: f64, y: f64) -> f64 {
     (3.0 * x + 0.5).sin() * (2.0 * y - 0.3).cos() + x * x - 0.7 * y
 }
 
