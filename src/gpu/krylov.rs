@@ -62,6 +62,24 @@ impl DeviceCsr {
         })
     }
 
+    /// A matrix of `nrows` rows (rectangular or square) given by its arrays.
+    pub fn from_parts(
+        gpu: &Gpu,
+        nrows: usize,
+        row_ptr: &[usize],
+        col_idx: &[u32],
+        values: &[f64],
+    ) -> DeviceCsr {
+        let row: Vec<u32> = row_ptr.iter().map(|&r| r as u32).collect();
+        DeviceCsr {
+            row: gpu.upload_u32("a_row", &row),
+            col: gpu.upload_u32("a_col", col_idx),
+            val: gpu.upload_f64("a_val", values),
+            n: nrows,
+            nnz: values.len(),
+        }
+    }
+
     /// The matrix back on the host.
     pub fn download(&self, gpu: &Gpu) -> CsrMatrix {
         let row = gpu.download_u32(&self.row, self.n + 1);
@@ -116,7 +134,7 @@ impl Krylov {
     }
 
     /// r = b - A x.
-    fn residual(
+    pub(super) fn residual(
         &self,
         gpu: &Gpu,
         sys: (&DeviceCsr, &wgpu::Buffer),
@@ -128,7 +146,7 @@ impl Krylov {
     }
 
     /// y += alpha x.
-    fn axpy(
+    pub(super) fn axpy(
         &self,
         gpu: &Gpu,
         alpha: f64,

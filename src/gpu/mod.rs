@@ -30,6 +30,7 @@
 //! sessions: [`STAGES`] lists each stage and what it still needs, and
 //! [`crate::scheme::select`] refuses `--backend gpu` with the first missing stage.
 
+pub mod amg;
 pub mod assembly;
 pub mod binning;
 pub mod krylov;

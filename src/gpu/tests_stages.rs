@@ -4,6 +4,7 @@
 //! per sum, the two backends within twice a sum's bound of each other; the solve to the
 //! solver's tolerance). Skipping as in `tests.rs`.
 
+use super::amg::{AmgKernels, DeviceAmg};
 use super::assembly::{Assembly, PressureInputs};
 use super::binning::Binning;
 use super::krylov::{Bicgstab, DeviceCsr, DeviceSystem, Krylov};
@@ -378,17 +379,17 @@ fn device_dot_is_deterministic_and_accurate() {
     check("dot of 100 003", &[d1], &[exact], &[bound]);
 }
 
-/// The GPU BiCGStab with Jacobi against the CPU's on the pressure system of a tank
-/// (walls, free surface) and of the periodic Taylor-Green vortex (pinned), from zero,
-/// tolerance 1e-8. The device's answer must meet the tolerance by the host's own
+/// The GPU BiCGStab with Jacobi and with the host-built AMG (device cycle) against the
+/// CPU's on the pressure system of a tank (walls, free surface) and of the periodic
+/// Taylor-Green vortex (pinned), from zero, tolerance 1e-8. The device's answer must meet the tolerance by the host's own
 /// residual |b - A x| / |b| (computed on the CPU from the downloaded x; the device
 /// computed its own residual in another rounding, which differs from the host's by at
 /// most 2 gamma(K + 1) (|b| + |A||x|) per row: that much slack, no more). Iterations
 /// are reported beside the CPU's with Jacobi and with its AMG (the preconditioner of
 /// the time step).
 #[test]
-fn bicgstab_jacobi_solves_the_pressure_system() {
-    let Some(gpu) = gpu_or_skip("bicgstab_jacobi_solves_the_pressure_system") else {
+fn bicgstab_solves_the_pressure_system() {
+    let Some(gpu) = gpu_or_skip("bicgstab_solves_the_pressure_system") else {
         return;
     };
     let k = Krylov::new(gpu).unwrap();
@@ -401,27 +402,23 @@ fn bicgstab_jacobi_solves_the_pressure_system() {
     }
 }
 
-/// Solve `a x = b` on the device (Jacobi) and on the host (Jacobi, AMG); assert the
-/// device's answer meets the tolerance (see the test above); a line for the log.
-fn solve_both(gpu: &super::Gpu, k: &Krylov, a: &CsrMatrix, b: &[f64]) -> String {
+/// Solve `a x = b` on the device with preconditioner `pc` from zero, tolerance `opts`,
+/// and assert the answer meets the tolerance by the host's residual (see
+/// `bicgstab_solves_the_pressure_system`); the statistics and the time.
+fn device_solve(
+    gpu: &super::Gpu,
+    k: &Krylov,
+    sys: &DeviceSystem<'_>,
+    a: &CsrMatrix,
+    b: &[f64],
+) -> (crate::linalg::SolveStats, f64) {
     let n = a.n;
-    let opts = SolverOptions {
-        tolerance: 1e-8,
-        max_iterations: 5000,
-    };
-    let da = DeviceCsr::upload(gpu, a).unwrap();
-    let pc = k.jacobi(gpu, &da).unwrap();
     let ws = Bicgstab::new(gpu, n);
     let (bb, bx) = (gpu.upload_f64("b", b), gpu.storage("x", n));
-    let sys = DeviceSystem {
-        a: &da,
-        pc: &pc,
-        opts: &opts,
-    };
     let t = std::time::Instant::now();
-    let st = ws.solve(gpu, k, &sys, &bb, &bx).unwrap();
+    let st = ws.solve(gpu, k, sys, &bb, &bx).unwrap();
     let x = gpu.download_f64(&bx, n);
-    let t_gpu = t.elapsed().as_secs_f64();
+    let ms = t.elapsed().as_secs_f64() * 1e3;
     let mut r = vec![0.0; n];
     a.residual(b, &x, &mut r);
     let norm = |v: &[f64]| v.iter().map(|a| a * a).sum::<f64>().sqrt();
@@ -438,30 +435,58 @@ fn solve_both(gpu: &super::Gpu, k: &Krylov, a: &CsrMatrix, b: &[f64]) -> String 
     let host = norm(&r) / b_norm;
     assert!(st.converged, "device solve: {st:?}");
     assert!(
-        host <= opts.tolerance + norm(&slack) / b_norm,
+        host <= sys.opts.tolerance + norm(&slack) / b_norm,
         "device answer's host residual {host:e} above the tolerance {:e}",
-        opts.tolerance
+        sys.opts.tolerance
     );
+    (st, ms)
+}
+
+/// Solve `a x = b` on the device (Jacobi, then the host-built AMG with the device
+/// cycle) and on the host (Jacobi, AMG), each from zero to 1e-8; assert the device's
+/// answers meet the tolerance (`device_solve`); a line for the log.
+fn solve_both(gpu: &super::Gpu, k: &Krylov, a: &CsrMatrix, b: &[f64]) -> String {
+    let n = a.n;
+    let opts = SolverOptions {
+        tolerance: 1e-8,
+        max_iterations: 5000,
+    };
+    let da = DeviceCsr::upload(gpu, a).unwrap();
+    let jac = k.jacobi(gpu, &da).unwrap();
+    let sys = DeviceSystem {
+        a: &da,
+        pc: &jac,
+        opts: &opts,
+    };
+    let (gj, tj) = device_solve(gpu, k, &sys, a, b);
+    let amg = Amg::new(a, &AmgOptions::default()).unwrap();
+    let ak = AmgKernels::new(gpu).unwrap();
+    let damg = DeviceAmg::new(gpu, &ak, &amg).unwrap();
+    let sys = DeviceSystem {
+        a: &da,
+        pc: &damg,
+        opts: &opts,
+    };
+    let (ga, ta) = device_solve(gpu, k, &sys, a, b);
     let mut ws = BicgstabWorkspace::new(n);
     let mut xc = vec![0.0; n];
     let t = std::time::Instant::now();
-    let jac = bicgstab(a, b, &mut xc, &Jacobi::new(a), &opts, &mut ws);
-    let t_jac = t.elapsed().as_secs_f64();
+    let cj = bicgstab(a, b, &mut xc, &Jacobi::new(a), &opts, &mut ws);
+    let t_cj = t.elapsed().as_secs_f64() * 1e3;
     xc.fill(0.0);
     let t = std::time::Instant::now();
-    let amg = Amg::new(a, &AmgOptions::default()).unwrap();
-    let cpu_amg = bicgstab(a, b, &mut xc, &amg, &opts, &mut ws);
-    let t_amg = t.elapsed().as_secs_f64();
-    assert!(jac.converged && cpu_amg.converged);
+    let ca = bicgstab(a, b, &mut xc, &amg, &opts, &mut ws);
+    let t_ca = t.elapsed().as_secs_f64() * 1e3;
+    assert!(cj.converged && ca.converged);
     format!(
-        "{n} rows: GPU Jacobi {} iterations (residual {:.2e} device, {host:.2e} host, {:.0} ms); CPU Jacobi {} ({:.0} ms); CPU AMG {} ({:.0} ms)",
-        st.iterations,
-        st.relative_residual,
-        t_gpu * 1e3,
-        jac.iterations,
-        t_jac * 1e3,
-        cpu_amg.iterations,
-        t_amg * 1e3
+        "{n} rows, AMG {} levels: iterations (ms) GPU Jacobi {} ({tj:.0}), GPU AMG-l1 {} ({ta:.0}); CPU Jacobi {} ({t_cj:.0}), CPU AMG {} ({t_ca:.0}); device residuals {:.2e}, {:.2e}",
+        damg.num_levels(),
+        gj.iterations,
+        ga.iterations,
+        cj.iterations,
+        ca.iterations,
+        gj.relative_residual,
+        ga.relative_residual,
     )
 }
 

@@ -1009,6 +1009,28 @@ struct SetupStore {
     rows: RowsWork,
 }
 
+/// A CSR matrix of [`Amg::export`], possibly rectangular (a prolongator or a
+/// restriction).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExportedCsr {
+    pub nrows: usize,
+    pub row_ptr: Vec<usize>,
+    pub col_idx: Vec<u32>,
+    pub values: Vec<f64>,
+}
+
+/// An [`Amg`] hierarchy as plain arrays: [`Amg::export`].
+#[derive(Debug, Clone)]
+pub struct AmgExport {
+    /// Each level above the coarsest: its matrix A, prolongator P and restriction R.
+    pub levels: Vec<[ExportedCsr; 3]>,
+    /// Rows of the coarsest level.
+    pub coarse_n: usize,
+    /// The coarsest matrix's inverse, row-major (`None`: smoothed, not solved).
+    pub coarse_inverse: Option<Vec<f64>>,
+    pub opts: AmgOptions,
+}
+
 /// Sizes of an [`Amg`] hierarchy, for diagnostics and logs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AmgInfo {
@@ -1128,6 +1150,47 @@ impl Amg {
             depth += 1;
         }
         Ok(())
+    }
+
+    /// The hierarchy as plain arrays, for a device to run the cycle on (the GPU
+    /// backend's `gpu::amg`): each level's matrix, prolongator and restriction as the
+    /// cycle stores them (f32 values, widened exactly to f64), the coarsest level's
+    /// inverse (dense, row-major, from its LU factors: `None` where coarsening stalled
+    /// and the coarsest level is smoothed instead), and the options.
+    pub fn export(&self) -> AmgExport {
+        let csr = |m: &Csr32| ExportedCsr {
+            nrows: m.nrows,
+            row_ptr: m.row_ptr.clone(),
+            col_idx: m.col_idx.clone(),
+            values: m.values.iter().map(|&v| f64::from(v)).collect(),
+        };
+        let coarse_inverse = match &self.coarsest {
+            Coarsest::Dense(lu) => {
+                let n = lu.n;
+                let mut inv = vec![0.0; n * n];
+                let mut e = vec![0.0; n];
+                for c in 0..n {
+                    e.fill(0.0);
+                    e[c] = 1.0;
+                    lu.solve(&mut e);
+                    for r in 0..n {
+                        inv[r * n + c] = e[r];
+                    }
+                }
+                Some(inv)
+            }
+            Coarsest::Smooth(_) => None,
+        };
+        AmgExport {
+            levels: self
+                .levels
+                .iter()
+                .map(|l| [csr(&l.m.a), csr(&l.p), csr(&l.r)])
+                .collect(),
+            coarse_n: self.coarse_n,
+            coarse_inverse,
+            opts: self.opts.clone(),
+        }
     }
 
     /// Dimension of the finest level (of the matrix given to [`Amg::new`]).

@@ -20,7 +20,7 @@ mod bicgstab;
 mod csr;
 mod ilu0;
 
-pub use amg::{Amg, AmgInfo, AmgOptions, AmgProlongation};
+pub use amg::{Amg, AmgExport, AmgInfo, AmgOptions, AmgProlongation, ExportedCsr};
 pub use bicgstab::{bicgstab, BicgstabWorkspace, SolveStats, SolverOptions};
 pub use csr::CsrMatrix;
 pub use ilu0::Ilu0;
