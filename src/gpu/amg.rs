@@ -175,7 +175,6 @@ impl DevicePreconditioner for DeviceAmg<'_> {
         k: &Krylov,
         r: &wgpu::Buffer,
         z: &wgpu::Buffer,
-        _n: usize,
     ) -> Result<(), GpuError> {
         self.cycle(gpu, k, 0, r, z)
     }

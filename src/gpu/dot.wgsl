@@ -13,12 +13,17 @@
 
 var<workgroup> tile: array<f64, 256>;
 
-fn tree(l: u32) {
+// Sum t over the workgroup by the fixed tree and write the total to partials[w].
+fn block_sum(t: f64, l: u32, w: u32) {
+    tile[l] = t;
     for (var s = 128u; s > 0u; s = s >> 1u) {
         workgroupBarrier();
         if l < s {
             tile[l] = tile[l] + tile[l + s];
         }
+    }
+    if l == 0u {
+        partials[w] = tile[0];
     }
 }
 
@@ -28,16 +33,11 @@ fn dot_blocks(
     @builtin(local_invocation_id) lid: vec3<u32>,
     @builtin(workgroup_id) wid: vec3<u32>,
 ) {
-    let i = gid.x;
     var t = 0.0lf;
-    if i < arrayLength(&a) {
-        t = a[i] * b[i];
+    if gid.x < arrayLength(&a) {
+        t = a[gid.x] * b[gid.x];
     }
-    tile[lid.x] = t;
-    tree(lid.x);
-    if lid.x == 0u {
-        partials[wid.x] = tile[0];
-    }
+    block_sum(t, lid.x, wid.x);
 }
 
 @compute @workgroup_size(256)
@@ -46,14 +46,9 @@ fn sum_blocks(
     @builtin(local_invocation_id) lid: vec3<u32>,
     @builtin(workgroup_id) wid: vec3<u32>,
 ) {
-    let i = gid.x;
     var t = 0.0lf;
-    if i < arrayLength(&a) {
-        t = a[i];
+    if gid.x < arrayLength(&a) {
+        t = a[gid.x];
     }
-    tile[lid.x] = t;
-    tree(lid.x);
-    if lid.x == 0u {
-        partials[wid.x] = tile[0];
-    }
+    block_sum(t, lid.x, wid.x);
 }

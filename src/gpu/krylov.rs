@@ -162,7 +162,7 @@ impl Krylov {
     pub fn jacobi(&self, gpu: &Gpu, a: &DeviceCsr) -> Result<DeviceJacobi, GpuError> {
         let inv_diag = gpu.storage("inv diag", a.n);
         gpu.run(&self.inv_diag, &[&a.row, &a.col, &a.val, &inv_diag], a.n)?;
-        Ok(DeviceJacobi { inv_diag })
+        Ok(DeviceJacobi { inv_diag, n: a.n })
     }
 }
 
@@ -213,13 +213,13 @@ pub trait DevicePreconditioner {
         k: &Krylov,
         r: &wgpu::Buffer,
         z: &wgpu::Buffer,
-        n: usize,
     ) -> Result<(), GpuError>;
 }
 
 /// [`crate::linalg::Jacobi`] on the device: z_i = r_i / a_ii.
 pub struct DeviceJacobi {
     inv_diag: wgpu::Buffer,
+    n: usize,
 }
 
 impl DevicePreconditioner for DeviceJacobi {
@@ -229,9 +229,8 @@ impl DevicePreconditioner for DeviceJacobi {
         k: &Krylov,
         r: &wgpu::Buffer,
         z: &wgpu::Buffer,
-        n: usize,
     ) -> Result<(), GpuError> {
-        gpu.run(&k.scale, &[&self.inv_diag, r, z], n)
+        gpu.run(&k.scale, &[&self.inv_diag, r, z], self.n)
     }
 }
 
@@ -346,7 +345,7 @@ impl Bicgstab {
                 rho_old = rho;
                 let c = gpu.upload_f64("beta omega", &[beta, omega]);
                 gpu.run(&k.update_direction, &[&c, r, p, v], n)?;
-                pc.apply(gpu, k, p, z, n)?;
+                pc.apply(gpu, k, p, z)?;
                 k.spmv(gpu, a, z, v)?;
                 let vr = dot(v, r_hat)?;
                 let vv = dot(v, v)?;
@@ -361,7 +360,7 @@ impl Bicgstab {
                 if r_norm / b_norm <= tol {
                     break 'step Some(true);
                 }
-                pc.apply(gpu, k, r, z, n)?;
+                pc.apply(gpu, k, r, z)?;
                 k.spmv(gpu, a, z, t)?;
                 let ts = dot(t, r)?;
                 let tt = dot(t, t)?;
@@ -374,27 +373,22 @@ impl Bicgstab {
                 r_norm = dot(r, r)?.sqrt();
                 Some(r_norm / b_norm <= tol)
             };
-            match step {
-                Some(false) => {}
-                Some(true) => {
-                    k.residual(gpu, (a, b), x, r)?;
-                    r_norm = dot(r, r)?.sqrt();
-                    r_is_true = true;
-                    converged = r_norm / b_norm <= tol;
-                    fresh_start = true;
-                }
-                None => {
-                    k.residual(gpu, (a, b), x, r)?;
-                    r_norm = dot(r, r)?.sqrt();
-                    r_is_true = true;
-                    converged = r_norm / b_norm <= tol;
-                    if restarts_left == 0 {
-                        break;
-                    }
-                    restarts_left -= 1;
-                    fresh_start = true;
-                }
+            if step == Some(false) {
+                continue;
             }
+            // Converged by the recursive residual (confirm with the true one, restart
+            // on drift) or broke down (restart once): both from the true residual.
+            k.residual(gpu, (a, b), x, r)?;
+            r_norm = dot(r, r)?.sqrt();
+            r_is_true = true;
+            converged = r_norm / b_norm <= tol;
+            if step.is_none() {
+                if restarts_left == 0 {
+                    break;
+                }
+                restarts_left -= 1;
+            }
+            fresh_start = true;
         }
         if !r_is_true {
             k.residual(gpu, (a, b), x, r)?;

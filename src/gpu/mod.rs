@@ -14,17 +14,25 @@
 //!   dispatches one thread per particle and [`Gpu::download_f64`] reads a buffer back.
 //! * [`binning`]: the cell grid of the neighbour search, the counting sort of
 //!   `CellGrid::rebuild` with a parallel prefix sum.
+//! * [`lists`]: compressed-row neighbour lists from that grid (`build_lists`: count,
+//!   scan, fill), in the CPU's order.
 //! * [`operators`]: the explicit operators of `crate::operators` on neighbour lists
-//!   given by the host (correction matrices, eq. 4; corrected gradient and divergence,
-//!   eq. 3; Schwaiger's Laplacian, eqs. 3 and 5).
+//!   (correction matrices, eq. 4; corrected gradient and divergence, eq. 3; Schwaiger's
+//!   Laplacian, eqs. 3 and 5; the Rhie-Chow divergence, eqs. 24-26).
+//! * [`assembly`]: the pressure matrix of eq. (11) in CSR (`pressure_matrix_into`).
+//! * [`krylov`]: BiCGStab on the device (`linalg::bicgstab`), dot products reduced on
+//!   the device by a fixed tree, Jacobi; [`amg`]: the CPU's AMG hierarchy built on the
+//!   host, its W-cycle on the device (l1-Jacobi smoothing in place of Gauss-Seidel).
 //!
 //! # Determinism
-//! Every f64 kernel so far is one thread per particle summing its row in list order: no
-//! atomics, no cross-thread reductions, so on one device and driver a rerun gives the
-//! same bits (what bit-identical resume on the GPU backend needs). Against the CPU the
-//! results differ by round-off (the driver may fuse multiply-adds): `tests.rs` states
-//! the bound. The binning is integer work and equals the CPU's exactly, the atomics'
-//! order notwithstanding (each cell is sorted after the scatter).
+//! Every f64 kernel is one thread per particle (or row) summing its row in list order,
+//! or (the dot products) a fixed binary tree over fixed blocks: no floating-point
+//! atomics and no order that depends on scheduling, so on one device and driver a rerun
+//! gives the same bits, solver iterations included (what bit-identical resume on the GPU
+//! backend needs). Against the CPU the results differ by round-off (the driver may fuse
+//! multiply-adds; the dot products sum in another order): the tests state the bounds.
+//! Integer work (binning, lists' pattern, the pressure matrix's pattern, unknowns and
+//! pin) equals the CPU's exactly, whatever the order the integer atomics ran in.
 //!
 //! The [`Backend`](crate::scheme::Backend) implementation, stage by stage, is for later
 //! sessions: [`STAGES`] lists each stage and what it still needs, and
@@ -441,11 +449,12 @@ pub struct Kernel {
 }
 
 /// Where each stage of the [`Backend`](crate::scheme::Backend) seam stands on the GPU:
-/// (stage, what is done, what remains). Every stage still runs on the CPU only.
+/// (stage, what is done, what remains). Every stage still runs on the CPU only: the
+/// kernels below are tested against their CPU twins but not yet called by a backend.
 pub const STAGES: &[(&str, &str, &str)] = &[
     (
         "upload / download",
-        "f64 and u32 buffers up and down (Gpu::upload_*, download_f64)",
+        "f64 and u32 buffers up and down (Gpu::upload_*, download_*)",
         "the particle store and derived arrays kept on the device between steps",
     ),
     (
@@ -456,8 +465,8 @@ pub const STAGES: &[(&str, &str, &str)] = &[
     ("intermediate_positions", "", "eq. (9) with periodic wrap"),
     (
         "neighbours",
-        "correction matrices G_i, b_i, L_i (eqs. 3-5) on host-built lists; the cell grid (binning.rs)",
-        "CRS neighbour lists on the device (count per row, scan, fill from the grid), the Fatehi-Manzari consistent Laplacian rows",
+        "CRS neighbour lists from the device grid, the CPU's pattern exactly (lists.rs); correction matrices G_i, b_i, L_i (eqs. 3-5)",
+        "the Fatehi-Manzari consistent Laplacian rows",
     ),
     ("free_surface", "", "the Marrone scan (eqs. 6-8)"),
     (
@@ -469,13 +478,13 @@ pub const STAGES: &[(&str, &str, &str)] = &[
     ("dummies", "", "dummy pressure and wall velocity"),
     (
         "predictor",
-        "",
-        "viscous matrix in CSR, BiCGStab with device reductions and a preconditioner",
+        "BiCGStab with device reductions, Jacobi (krylov.rs)",
+        "the viscous matrix in CSR (eq. 10), an ILU-free preconditioner for it",
     ),
     (
         "pressure_increment",
-        "gradient, divergence and Schwaiger Laplacian kernels (eq. 3)",
-        "Rhie-Chow divergence (eqs. 24-26), pressure matrix in CSR, preconditioned BiCGStab",
+        "Rhie-Chow divergence (eqs. 24-26), the pressure matrix in CSR (assembly.rs), BiCGStab with Jacobi or the host-built AMG with a device W-cycle (krylov.rs, amg.rs)",
+        "the right-hand side and its mean, the kept-preconditioner policy, contact walls, the pinned row's closure; scalars of the iteration on the device",
     ),
     (
         "correction",

@@ -71,6 +71,15 @@ pub(super) fn patch() -> verify::Patch {
     verify::patch(40, Lattice::Perturbed, 7)
 }
 
+/// A random permutation of 0..n (Fisher-Yates), so that particles are not in cell order.
+pub(super) fn shuffle(n: usize, rng: &mut verify::Rng) -> Vec<usize> {
+    let mut perm: Vec<usize> = (0..n).collect();
+    for k in (1..n).rev() {
+        perm.swap(k, (rng.uniform() * (k + 1) as f64) as usize % (k + 1));
+    }
+    perm
+}
+
 /// Assert |gpu - cpu| <= bound elementwise; returns the largest ratio (for the log).
 pub(super) fn check(what: &str, gpu: &[f64], cpu: &[f64], bound: &[f64]) -> f64 {
     assert_eq!(gpu.len(), cpu.len(), "{what}: length");
@@ -462,11 +471,7 @@ fn binning_matches_the_cpu_grid() {
     };
     let pa = patch();
     let n = pa.p.len();
-    let mut rng = verify::Rng::new(5);
-    let mut perm: Vec<usize> = (0..n).collect();
-    for k in (1..n).rev() {
-        perm.swap(k, (rng.uniform() * (k + 1) as f64) as usize % (k + 1));
-    }
+    let perm = shuffle(n, &mut verify::Rng::new(5));
     let mut x: Vec<f64> = perm.iter().map(|&k| pa.p.x[k]).collect();
     let y: Vec<f64> = perm.iter().map(|&k| pa.p.y[k]).collect();
     let cell = crate::neighbours::max_support(&pa.p.h);

@@ -10,7 +10,7 @@ use super::binning::Binning;
 use super::krylov::{Bicgstab, DeviceCsr, DeviceSystem, Krylov};
 use super::lists::Lists;
 use super::operators::{DeviceGeometry, DeviceLists, DeviceRhieChow, Operators};
-use super::tests::{check, field, gamma, gpu_or_skip, patch, U};
+use super::tests::{check, field, gamma, gpu_or_skip, patch, shuffle, U};
 use crate::config::parse_case;
 use crate::linalg::{
     bicgstab, Amg, AmgOptions, BicgstabWorkspace, CsrMatrix, Jacobi, SolverOptions,
@@ -52,10 +52,7 @@ fn neighbour_lists_match_the_cpu() {
     let pa = patch();
     let n = pa.p.len();
     let mut rng = verify::Rng::new(5);
-    let mut perm: Vec<usize> = (0..n).collect();
-    for k in (1..n).rev() {
-        perm.swap(k, (rng.uniform() * (k + 1) as f64) as usize % (k + 1));
-    }
+    let perm = shuffle(n, &mut rng);
     let mut p = pa.p.clone();
     p.x = perm.iter().map(|&k| pa.p.x[k]).collect();
     p.y = perm.iter().map(|&k| pa.p.y[k]).collect();
