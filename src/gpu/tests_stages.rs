@@ -219,9 +219,30 @@ fn taylor_green(dx: f64) -> Simulation {
     Simulation::new(parse_case(&text, "gpu-tg.toml").unwrap())
 }
 
+/// The Re = 40 cylinder (inlet with its dummies, outlet with its p = 0 zone, periodic
+/// sides, the body's walls) at spacing `dx` in the short domain of `linalg::amg`'s
+/// tests, x in [-8, 16], y in [-10, 10].
+fn cylinder(dx: f64) -> Simulation {
+    let text = crate::validate::RE40
+        .replace("dx = 0.1", &format!("dx = {dx:e}"))
+        .replace("x = [-20.0, 40.0]", "x = [-8.0, 16.0]")
+        .replace("y = [-20.0, 20.0]", "y = [-10.0, 10.0]");
+    Simulation::new(parse_case(&text, "gpu-cylinder.toml").unwrap())
+}
+
+/// `StepContext::outlet_zero_from` of `sim`'s case.
+fn outlet_zero_from(sim: &Simulation) -> Option<f64> {
+    match (sim.open.outlet, sim.case.outlet.pressure) {
+        (Some((x_out, len)), crate::config::OutletPressure::Zero) => Some(x_out + 0.5 * len),
+        _ => None,
+    }
+}
+
 /// `pressure_*.wgsl` against `scheme::pressure_matrix` on the host's lists and
 /// geometry: a tank (walls, dummies summed into their wall particle's column, a free
-/// surface) and the periodic Taylor-Green vortex (no Dirichlet row: the pin). Row
+/// surface), the periodic Taylor-Green vortex (no Dirichlet row: the pin) and the
+/// Re = 40 cylinder (inlet boundary and dummy particles, outlet particles in and out of
+/// the p = 0 zone). Row
 /// pointers, columns, unknowns and the pin exactly; values to round-off: each is a sum
 /// of m terms 2 L_i F V (1 - b.x), 6 roundings each, in another order for a merged
 /// off-diagonal: 2 gamma(m + 6) sum |2 L_i F V| (1 + |b_x dx| + |b_y dy|).
@@ -232,10 +253,29 @@ fn pressure_matrix_matches_the_cpu() {
     };
     let bin = Binning::new(gpu).unwrap();
     let asm = Assembly::new(gpu).unwrap();
-    for (what, sim) in [("tank", tank(20)), ("taylor-green", taylor_green(0.05))] {
+    let cases = [
+        ("tank", tank(20)),
+        ("taylor-green", taylor_green(0.05)),
+        ("cylinder", cylinder(0.4)),
+    ];
+    for (what, sim) in cases {
         let p = &sim.particles;
         let n = p.len();
-        let cpu = pressure_matrix(p, &sim.lists, &sim.geo, None);
+        let zero_from = outlet_zero_from(&sim);
+        if what == "cylinder" {
+            // The rows this case is here for: outlet particles on both sides of the
+            // zone's edge, inlet dummies.
+            use crate::particles::Kind;
+            let from = zero_from.expect("the cylinder's outlet holds p = 0");
+            let outlet =
+                |zone: bool| (0..n).any(|i| p.kind[i] == Kind::Outlet && (p.x[i] >= from) == zone);
+            assert!(
+                outlet(true) && outlet(false),
+                "outlet particles in and out of the zone"
+            );
+            assert!(p.kind.contains(&Kind::InletDummy), "inlet dummies");
+        }
+        let cpu = pressure_matrix(p, &sim.lists, &sim.geo, zero_from);
         let lists = DeviceLists::upload(gpu, &sim.lists);
         let geo = DeviceGeometry::upload(gpu, &sim.geo).unwrap();
         let kind: Vec<u32> = p.kind.iter().map(|&k| k as u32).collect();
@@ -254,7 +294,7 @@ fn pressure_matrix_matches_the_cpu() {
             colour: &colour,
             x: &x,
             vol: &vol,
-            outlet_zero_from: None,
+            outlet_zero_from: zero_from,
         };
         let dev = asm
             .pressure_matrix(gpu, &bin, (&lists, &geo), &inp)
