@@ -67,6 +67,32 @@ impl NeighbourLists {
     }
 }
 
+impl NeighbourLists {
+    /// Refill these lists from one compressed-row array: row i's pairs are
+    /// `row[i]..row[i + 1]`, pair k with neighbour `nbr[k]` and `pair[3k..3k + 3]` =
+    /// (dx, dy, F) (the GPU's layout, `gpu::lists`), in that order.
+    pub fn fill_from_csr(&mut self, row: &[u32], nbr: &[u32], pair: &[f64]) {
+        let n = row.len().saturating_sub(1);
+        self.end.resize(n, 0);
+        self.blocks.resize_with(n.div_ceil(LIST_BLOCK), Vec::new);
+        for (b, pairs) in self.blocks.iter_mut().enumerate() {
+            pairs.clear();
+            for i in b * LIST_BLOCK..((b + 1) * LIST_BLOCK).min(n) {
+                for k in row[i] as usize..row[i + 1] as usize {
+                    pairs.push(Pair {
+                        j: nbr[k],
+                        dx: pair[3 * k],
+                        dy: pair[3 * k + 1],
+                        f: pair[3 * k + 2],
+                    });
+                }
+                self.end[i] = pairs.len() as u32;
+            }
+        }
+        self.total = nbr.len();
+    }
+}
+
 /// The cell grid in compressed-row form: the particles of cell c are
 /// `order[cell_start[c]..cell_start[c+1]]`.
 #[derive(Debug, Clone, Default)]

@@ -35,11 +35,13 @@
 //! pin) equals the CPU's exactly, whatever the order the integer atomics ran in.
 //!
 //! The [`Backend`](crate::scheme::Backend) implementation, stage by stage, is for later
-//! sessions: [`STAGES`] lists each stage and what it still needs, and
-//! [`crate::scheme::select`] refuses `--backend gpu` with the first missing stage.
+//! sessions: [`backend::GpuBackend`] is a hybrid for the tests (`neighbours` on the
+//! device, the rest on the CPU), [`STAGES`] lists each stage and what it still needs,
+//! and [`crate::scheme::select`] refuses `--backend gpu` with the first missing stage.
 
 pub mod amg;
 pub mod assembly;
+pub mod backend;
 pub mod binning;
 pub mod krylov;
 pub mod lists;
@@ -449,8 +451,10 @@ pub struct Kernel {
 }
 
 /// Where each stage of the [`Backend`](crate::scheme::Backend) seam stands on the GPU:
-/// (stage, what is done, what remains). Every stage still runs on the CPU only: the
-/// kernels below are tested against their CPU twins but not yet called by a backend.
+/// (stage, what is done, what remains). The run's backends run every stage on the CPU;
+/// the hybrid [`backend::GpuBackend`] (tests only, not selectable) runs `neighbours` on
+/// the device and every other stage through the CPU backend. The other kernels below
+/// are tested against their CPU twins but not yet called by a backend.
 pub const STAGES: &[(&str, &str, &str)] = &[
     (
         "upload / download",
@@ -465,7 +469,7 @@ pub const STAGES: &[(&str, &str, &str)] = &[
     ("intermediate_positions", "", "eq. (9) with periodic wrap"),
     (
         "neighbours",
-        "CRS neighbour lists from the device grid, the CPU's pattern exactly (lists.rs); correction matrices G_i, b_i, L_i (eqs. 3-5)",
+        "CRS neighbour lists from the device grid, the CPU's pattern exactly (lists.rs); correction matrices G_i, b_i, L_i (eqs. 3-5); run in the time step by the hybrid GpuBackend (backend.rs)",
         "the Fatehi-Manzari consistent Laplacian rows",
     ),
     ("free_surface", "", "the Marrone scan (eqs. 6-8)"),

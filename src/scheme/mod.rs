@@ -314,6 +314,15 @@ impl Simulation {
         b.download(&mut s);
     }
 
+    /// Step with `backend` from now on: the state is brought to the host from the old
+    /// backend and uploaded to the new one.
+    pub fn set_backend(&mut self, backend: Box<dyn Backend + Send>) {
+        self.download();
+        self.backend = backend;
+        let (b, mut s, _) = self.parts(0.0);
+        b.upload(&mut s);
+    }
+
     /// Which backend steps this simulation (and on which adapter).
     pub fn backend_info(&self) -> BackendInfo {
         self.backend.info()
