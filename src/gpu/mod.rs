@@ -14,26 +14,42 @@
 //!   dispatches one thread per particle and [`Gpu::download_f64`] reads a buffer back.
 //! * [`binning`]: the cell grid of the neighbour search, the counting sort of
 //!   `CellGrid::rebuild` with a parallel prefix sum.
+//! * [`lists`]: compressed-row neighbour lists from that grid (`build_lists`: count,
+//!   scan, fill), in the CPU's order.
 //! * [`operators`]: the explicit operators of `crate::operators` on neighbour lists
-//!   given by the host (correction matrices, eq. 4; corrected gradient and divergence,
-//!   eq. 3; Schwaiger's Laplacian, eqs. 3 and 5).
+//!   (correction matrices, eq. 4; corrected gradient and divergence, eq. 3; Schwaiger's
+//!   Laplacian, eqs. 3 and 5; the Rhie-Chow divergence, eqs. 24-26).
+//! * [`assembly`]: the pressure matrix of eq. (11) in CSR (`pressure_matrix_into`).
+//! * [`krylov`]: BiCGStab on the device (`linalg::bicgstab`), dot products reduced on
+//!   the device by a fixed tree, Jacobi; [`amg`]: the CPU's AMG hierarchy built on the
+//!   host, its W-cycle on the device (l1-Jacobi smoothing in place of Gauss-Seidel).
 //!
 //! # Determinism
-//! Every f64 kernel so far is one thread per particle summing its row in list order: no
-//! atomics, no cross-thread reductions, so on one device and driver a rerun gives the
-//! same bits (what bit-identical resume on the GPU backend needs). Against the CPU the
-//! results differ by round-off (the driver may fuse multiply-adds): `tests.rs` states
-//! the bound. The binning is integer work and equals the CPU's exactly, the atomics'
-//! order notwithstanding (each cell is sorted after the scatter).
+//! Every f64 kernel is one thread per particle (or row) summing its row in list order,
+//! or (the dot products) a fixed binary tree over fixed blocks: no floating-point
+//! atomics and no order that depends on scheduling, so on one device and driver a rerun
+//! gives the same bits, solver iterations included (what bit-identical resume on the GPU
+//! backend needs). Against the CPU the results differ by round-off (the driver may fuse
+//! multiply-adds; the dot products sum in another order): the tests state the bounds.
+//! Integer work (binning, lists' pattern, the pressure matrix's pattern, unknowns and
+//! pin) equals the CPU's exactly, whatever the order the integer atomics ran in.
 //!
 //! The [`Backend`](crate::scheme::Backend) implementation, stage by stage, is for later
-//! sessions: [`STAGES`] lists each stage and what it still needs, and
-//! [`crate::scheme::select`] refuses `--backend gpu` with the first missing stage.
+//! sessions: [`backend::GpuBackend`] is a hybrid for the tests (`neighbours` on the
+//! device, the rest on the CPU), [`STAGES`] lists each stage and what it still needs,
+//! and [`crate::scheme::select`] refuses `--backend gpu` with the first missing stage.
 
+pub mod amg;
+pub mod assembly;
+pub mod backend;
 pub mod binning;
+pub mod krylov;
+pub mod lists;
 pub mod operators;
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod tests_stages;
 
 use std::fmt;
 
@@ -164,6 +180,11 @@ impl std::error::Error for GpuError {}
 /// Threads per workgroup of every kernel (the WGSL's `@workgroup_size`).
 pub const WORKGROUP: u32 = 64;
 
+/// The most storage buffers a kernel binds (`rhie_chow.wgsl`), above WebGPU's default
+/// of 8 per stage: [`Gpu::open`] asks the adapter for its own limits and refuses one
+/// with fewer (Vulkan drivers of GPUs and lavapipe have far more).
+pub const STORAGE_BUFFERS: u32 = 14;
+
 /// An open f64 device and its queue.
 pub struct Gpu {
     device: wgpu::Device,
@@ -189,6 +210,15 @@ impl Gpu {
         };
         let a = &all[k];
         let limits = a.limits();
+        if limits.max_storage_buffers_per_shader_stage < STORAGE_BUFFERS {
+            return Err(GpuError::Device {
+                adapter: rep.name.clone(),
+                reason: format!(
+                    "{} storage buffers per shader stage, the kernels bind up to {STORAGE_BUFFERS}",
+                    limits.max_storage_buffers_per_shader_stage
+                ),
+            });
+        }
         let desc = wgpu::DeviceDescriptor {
             label: Some("isph"),
             required_features: wgpu::Features::SHADER_F64,
@@ -257,12 +287,43 @@ impl Gpu {
         self.download(buffer, 4 * len as u64)
     }
 
+    /// The u32 at index `k` of `buffer` (waits for the queue): a row pointer's total.
+    pub fn download_u32_at(&self, buffer: &wgpu::Buffer, k: usize) -> u32 {
+        self.download_from(buffer, 4 * k as u64, 4)[0]
+    }
+
+    /// Copy the first `len` f64 of `from` into `to` (queued).
+    pub fn copy_f64(&self, from: &wgpu::Buffer, to: &wgpu::Buffer, len: usize) {
+        if len == 0 {
+            return;
+        }
+        let mut enc = self.device.create_command_encoder(&Default::default());
+        enc.copy_buffer_to_buffer(from, 0, to, 0, 8 * len as u64);
+        self.queue.submit([enc.finish()]);
+    }
+
+    /// Zero all of `buffer` (queued).
+    pub fn clear(&self, buffer: &wgpu::Buffer) {
+        let mut enc = self.device.create_command_encoder(&Default::default());
+        enc.clear_buffer(buffer, 0, None);
+        self.queue.submit([enc.finish()]);
+    }
+
     /// A zeroed storage buffer of `len` u32.
     pub fn storage_u32(&self, label: &str, len: usize) -> wgpu::Buffer {
         self.buffer(label, 4 * len as u64, 4)
     }
 
     fn download<T: bytemuck::Pod>(&self, buffer: &wgpu::Buffer, bytes: u64) -> Vec<T> {
+        self.download_from(buffer, 0, bytes)
+    }
+
+    fn download_from<T: bytemuck::Pod>(
+        &self,
+        buffer: &wgpu::Buffer,
+        offset: u64,
+        bytes: u64,
+    ) -> Vec<T> {
         if bytes == 0 {
             return Vec::new();
         }
@@ -273,7 +334,7 @@ impl Gpu {
             mapped_at_creation: false,
         });
         let mut enc = self.device.create_command_encoder(&Default::default());
-        enc.copy_buffer_to_buffer(buffer, 0, &staging, 0, bytes);
+        enc.copy_buffer_to_buffer(buffer, offset, &staging, 0, bytes);
         self.queue.submit([enc.finish()]);
         let slice = staging.slice(..);
         let (tx, rx) = std::sync::mpsc::channel();
@@ -337,13 +398,17 @@ impl Gpu {
     /// Dispatch `kernel` with (at least) one thread per index in `0..threads`, in whole
     /// workgroups, buffer k bound at
     /// `@binding(k)` of group 0 (in the order of `buffers`). Queued, not waited for:
-    /// a later [`Gpu::download_f64`] waits.
+    /// a later [`Gpu::download_f64`] waits. Nothing is dispatched for no threads (an
+    /// empty particle set), so callers need no guard of their own.
     pub fn run(
         &self,
         kernel: &Kernel,
         buffers: &[&wgpu::Buffer],
         threads: usize,
     ) -> Result<(), GpuError> {
+        if threads == 0 {
+            return Ok(());
+        }
         let groups = threads.div_ceil(kernel.workgroup as usize);
         let max = self.max_workgroups as usize;
         if groups > max {
@@ -386,11 +451,14 @@ pub struct Kernel {
 }
 
 /// Where each stage of the [`Backend`](crate::scheme::Backend) seam stands on the GPU:
-/// (stage, what is done, what remains). Every stage still runs on the CPU only.
+/// (stage, what is done, what remains). The run's backends run every stage on the CPU;
+/// the hybrid [`backend::GpuBackend`] (tests only, not selectable) runs `neighbours` on
+/// the device and every other stage through the CPU backend. The other kernels below
+/// are tested against their CPU twins but not yet called by a backend.
 pub const STAGES: &[(&str, &str, &str)] = &[
     (
         "upload / download",
-        "f64 and u32 buffers up and down (Gpu::upload_*, download_f64)",
+        "f64 and u32 buffers up and down (Gpu::upload_*, download_*)",
         "the particle store and derived arrays kept on the device between steps",
     ),
     (
@@ -401,8 +469,8 @@ pub const STAGES: &[(&str, &str, &str)] = &[
     ("intermediate_positions", "", "eq. (9) with periodic wrap"),
     (
         "neighbours",
-        "correction matrices G_i, b_i, L_i (eqs. 3-5) on host-built lists; the cell grid (binning.rs)",
-        "CRS neighbour lists on the device (count per row, scan, fill from the grid), the Fatehi-Manzari consistent Laplacian rows",
+        "CRS neighbour lists from the device grid, the CPU's pattern exactly (lists.rs); correction matrices G_i, b_i, L_i (eqs. 3-5); run in the time step by the hybrid GpuBackend (backend.rs)",
+        "the Fatehi-Manzari consistent Laplacian rows",
     ),
     ("free_surface", "", "the Marrone scan (eqs. 6-8)"),
     (
@@ -414,13 +482,13 @@ pub const STAGES: &[(&str, &str, &str)] = &[
     ("dummies", "", "dummy pressure and wall velocity"),
     (
         "predictor",
-        "",
-        "viscous matrix in CSR, BiCGStab with device reductions and a preconditioner",
+        "BiCGStab with device reductions, Jacobi (krylov.rs)",
+        "the viscous matrix in CSR (eq. 10), an ILU-free preconditioner for it",
     ),
     (
         "pressure_increment",
-        "gradient, divergence and Schwaiger Laplacian kernels (eq. 3)",
-        "Rhie-Chow divergence (eqs. 24-26), pressure matrix in CSR, preconditioned BiCGStab",
+        "Rhie-Chow divergence (eqs. 24-26), the pressure matrix in CSR (assembly.rs), BiCGStab with Jacobi or the host-built AMG with a device W-cycle (krylov.rs, amg.rs)",
+        "the right-hand side and its mean, the kept-preconditioner policy, contact walls, the pinned row's closure; scalars of the iteration on the device",
     ),
     (
         "correction",

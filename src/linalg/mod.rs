@@ -22,7 +22,7 @@ mod csr;
 mod direct;
 mod ilu0;
 
-pub use amg::{Amg, AmgInfo, AmgOptions, AmgProlongation};
+pub use amg::{Amg, AmgExport, AmgInfo, AmgOptions, AmgProlongation, ExportedCsr};
 pub use bicgstab::{bicgstab, BicgstabWorkspace, SolveStats, SolverOptions};
 pub use csr::CsrMatrix;
 pub use direct::DirectLu;
