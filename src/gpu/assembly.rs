@@ -111,6 +111,7 @@ impl Assembly {
             &counts,
             &col,
             &val,
+            inp.colour,
         ]);
         gpu.run(&self.fill, &bufs, n)?;
         Ok(DevicePressureMatrix {

@@ -1,10 +1,12 @@
 // pressure_active: the unknown rows of pressure_matrix_into (`active`): fluid off the
-// free surface (colour >= 0.5, Particles::is_free_surface), wall and inlet boundary
-// particles with a fluid neighbour, outlet particles off the surface and outside the
-// p = 0 zone (x >= zone[1] where zone[0] != 0: StepContext::outlet_zero_from). flags[0]
-// becomes 1 where some row is Dirichlet (fluid or outlet on the surface, outlet in the
-// zone: `has_dirichlet`), flags[1] the first unknown row (the pin without a Dirichlet
-// row); the host sets flags to (0, NONE) first. Integer atomics (or, min): the result is
+// free surface (colour >= 0.5, Particles::is_free_surface), wall particles with a flow
+// neighbour (Kind::is_flow: fluid, inlet boundary, inlet dummy, outlet), inlet boundary
+// particles off the surface with a fluid neighbour, outlet particles off the surface and
+// outside the p = 0 zone (x >= zone[1] where zone[0] != 0:
+// StepContext::outlet_zero_from). flags[0] becomes 1 where some row is Dirichlet (fluid,
+// outlet or inlet boundary on the surface, outlet in the zone: `has_dirichlet`),
+// flags[1] the first unknown row (the pin without a Dirichlet row); the host sets flags
+// to (0, NONE) first. Integer atomics (or, min): the result is
 // independent of their order.
 @group(0) @binding(3) var<storage, read> colour: array<f64>;
 @group(0) @binding(4) var<storage, read> x: array<f64>;
@@ -24,7 +26,15 @@ fn pressure_active(@builtin(global_invocation_id) id: vec3<u32>) {
     var a = false;
     if k == FLUID {
         a = !surface;
-    } else if k == WALL || k == INLET_BOUNDARY {
+    } else if k == WALL {
+        for (var q = row[i]; q < row[i + 1u]; q++) {
+            let kj = kind[nbr[q]];
+            if kj == FLUID || kj == INLET_BOUNDARY || kj == INLET_DUMMY || kj == OUTLET {
+                a = true;
+                break;
+            }
+        }
+    } else if k == INLET_BOUNDARY && !surface {
         for (var q = row[i]; q < row[i + 1u]; q++) {
             if kind[nbr[q]] == FLUID {
                 a = true;
@@ -35,7 +45,8 @@ fn pressure_active(@builtin(global_invocation_id) id: vec3<u32>) {
         a = !zero && !surface;
     }
     unknown[i] = select(0u, 1u, a);
-    if ((k == FLUID || k == OUTLET) && surface) || (k == OUTLET && zero) {
+    let free = k == FLUID || k == OUTLET || k == INLET_BOUNDARY;
+    if (free && surface) || (k == OUTLET && zero) {
         atomicOr(&flags[0], 1u);
     }
     if a {

@@ -1,8 +1,9 @@
 // pressure_fill: the entries of each row of the pressure matrix, columns ascending (the
 // host's sorted rows): the diagonal, 2 L_i sum F V (1 - b_i . x_ij) over the pairs whose
-// column is not i, in list order as the host; each off-diagonal the sum of -2 L_i F V
-// (1 - b_i . x_ij) over its pairs, in list order (the host adds them in its sort's
-// order: the two differ by round-off).
+// column is not i, in list order as the host, plus the air beside a free surface
+// (2 L_i a_i . b_i, free_surface::air_in_laplacian); each off-diagonal the sum of
+// -2 L_i F V (1 - b_i . x_ij) over its pairs, in list order (the host adds them in its
+// sort's order: the two differ by round-off).
 @group(0) @binding(6) var<storage, read> pair: array<f64>;
 @group(0) @binding(7) var<storage, read> vol: array<f64>;
 @group(0) @binding(8) var<storage, read> b: array<f64>;
@@ -10,6 +11,33 @@
 @group(0) @binding(10) var<storage, read> a_row: array<u32>;
 @group(0) @binding(11) var<storage, read_write> a_col: array<u32>;
 @group(0) @binding(12) var<storage, read_write> a_val: array<f64>;
+@group(0) @binding(13) var<storage, read> colour: array<f64>;
+
+fn surface(j: u32) -> bool {
+    return colour[j] < 0.5lf;
+}
+
+// free_surface::air_in_laplacian: a_i . b_i with a_i = sum_j F_ij V_j x_ij, for a fluid
+// row off the surface with a fluid or outlet neighbour on it; 0 otherwise.
+fn air(i: u32) -> f64 {
+    if kind[i] != FLUID || surface(i) {
+        return 0.0lf;
+    }
+    var ax = 0.0lf;
+    var ay = 0.0lf;
+    var sees = false;
+    for (var q = row[i]; q < row[i + 1u]; q++) {
+        let j = nbr[q];
+        let w = pair[3u * q + 2u] * vol[j];
+        ax += w * pair[3u * q];
+        ay += w * pair[3u * q + 1u];
+        sees = sees || ((kind[j] == FLUID || kind[j] == OUTLET) && surface(j));
+    }
+    if !sees {
+        return 0.0lf;
+    }
+    return ax * b[2u * i] + ay * b[2u * i + 1u];
+}
 
 // 2 L_i c_ij of pair q: operators::laplacian_scale x operators::laplacian_coeff.
 fn weight(i: u32, q: u32) -> f64 {
@@ -59,6 +87,7 @@ fn pressure_fill(@builtin(global_invocation_id) id: vec3<u32>) {
         a_col[base + slot] = c;
         a_val[base + slot] = s;
     }
+    // The host adds the air after the pairs, with the same scale 2 L_i.
     a_col[base + below] = i;
-    a_val[base + below] = diag;
+    a_val[base + below] = diag + (2.0lf * lap_l[i]) * air(i);
 }
