@@ -64,23 +64,48 @@ struct Band {
 }
 
 impl Band {
-    fn new(p: &Particles, period: &Periodicity, x: f64) -> Band {
-        let mut rows = Vec::new();
-        let (mut reach, mut h_min) = (0.0f64, f64::INFINITY);
+    fn empty() -> Band {
+        Band {
+            rows: Vec::new(),
+            reach: 0.0,
+            h_min: f64::INFINITY,
+        }
+    }
+
+    /// The bands of every probe in `probes`, in one pass over the particles (a case reads
+    /// tens of probes every step).
+    fn all(p: &Particles, period: &Periodicity, probes: &[f64]) -> Vec<Band> {
+        let mut bands: Vec<Band> = probes.iter().map(|_| Band::empty()).collect();
+        // Probes by x, so that each particle visits only those within its support (all
+        // of them across a periodic seam).
+        let mut order: Vec<usize> = (0..probes.len()).collect();
+        order.sort_by(|&a, &b| probes[a].total_cmp(&probes[b]));
+        let sorted: Vec<f64> = order.iter().map(|&k| probes[k]).collect();
         for i in 0..p.len() {
-            if !is_water(p.kind[i]) || !p.y[i].is_finite() {
+            if !is_water(p.kind[i]) || !p.y[i].is_finite() || !p.x[i].is_finite() {
                 continue;
             }
             let s = kernel::SUPPORT * p.h[i];
-            let (dx, _) = period.min_image(p.x[i] - x, 0.0);
-            if dx.abs() < s {
-                rows.push([p.y[i], dx.abs(), p.h[i], p.vol[i]]);
-                reach = reach.max(s);
-                h_min = h_min.min(p.h[i]);
+            let range = if period.periodic_x {
+                0..sorted.len()
+            } else {
+                sorted.partition_point(|&x| x <= p.x[i] - s)
+                    ..sorted.partition_point(|&x| x < p.x[i] + s)
+            };
+            for k in range {
+                let (dx, _) = period.min_image(p.x[i] - sorted[k], 0.0);
+                if dx.abs() < s {
+                    let band = &mut bands[order[k]];
+                    band.rows.push([p.y[i], dx.abs(), p.h[i], p.vol[i]]);
+                    band.reach = band.reach.max(s);
+                    band.h_min = band.h_min.min(p.h[i]);
+                }
             }
         }
-        rows.sort_unstable_by(|a, b| a[0].total_cmp(&b[0]));
-        Band { rows, reach, h_min }
+        for band in &mut bands {
+            band.rows.sort_unstable_by(|a, b| a[0].total_cmp(&b[0]));
+        }
+        bands
     }
 
     /// phi at height y on the line.
@@ -99,7 +124,16 @@ impl Band {
 
 /// The surface height at x (see the module docs); NaN when no water reaches the line.
 pub fn surface_height(p: &Particles, period: &Periodicity, x: f64) -> f64 {
-    let band = Band::new(p, period, x);
+    surface_heights(p, period, &[x])[0]
+}
+
+/// The surface height at each probe x.
+pub fn surface_heights(p: &Particles, period: &Periodicity, probes: &[f64]) -> Vec<f64> {
+    Band::all(p, period, probes).iter().map(height_on).collect()
+}
+
+/// The surface height on the line of `band`.
+fn height_on(band: &Band) -> f64 {
     let (Some(first), Some(last)) = (band.rows.first(), band.rows.last()) else {
         return f64::NAN;
     };
@@ -124,14 +158,6 @@ pub fn surface_height(p: &Particles, period: &Periodicity, x: f64) -> f64 {
         upper = lower;
     }
     f64::NAN
-}
-
-/// The surface height at each probe x.
-pub fn surface_heights(p: &Particles, period: &Periodicity, probes: &[f64]) -> Vec<f64> {
-    probes
-        .iter()
-        .map(|&x| surface_height(p, period, x))
-        .collect()
 }
 
 #[cfg(test)]
@@ -215,6 +241,15 @@ mod tests {
         assert!((eta - 1.0).abs() < 0.01 * dx, "{eta}");
         assert!(surface_height(&p, &none, 7.0).is_nan());
         assert!(surface_height(&Particles::default(), &none, 1.0).is_nan());
-        assert_eq!(surface_heights(&p, &none, &[2.0, 7.0]).len(), 2);
+        // Probes in any order read what each reads alone (the one-pass banding).
+        let probes = [3.1, 2.0, 7.0, 0.4, 2.05];
+        let all = surface_heights(&p, &none, &probes);
+        for (&x, &h) in probes.iter().zip(&all) {
+            let one = surface_height(&p, &none, x);
+            assert!(
+                h == one || (h.is_nan() && one.is_nan()),
+                "{x}: {h} against {one}"
+            );
+        }
     }
 }
