@@ -461,6 +461,39 @@ mod tests {
         }
     }
 
+    /// `fill_from_csr` of a list's own flattening gives it back exactly (over several
+    /// blocks, into storage that held a larger list).
+    #[test]
+    fn fill_from_csr_round_trips() {
+        let period = Periodicity::none();
+        let mut refilled = NeighbourLists::default();
+        for n in [3 * LIST_BLOCK + 17, LIST_BLOCK + 1] {
+            let mut p = Particles::default();
+            for k in 0..n {
+                let (x, y) = (
+                    (k as f64 * 0.618).fract() * 6.0,
+                    (k as f64 * 0.414).fract() * 4.0,
+                );
+                p.push(Kind::Fluid, x, y, 0.01, 0.08 + 0.02 * (k % 3) as f64);
+            }
+            let lists = sorted_lists(&mut p, &period);
+            let (mut row, mut nbr, mut pair) = (vec![0u32], Vec::new(), Vec::new());
+            for i in 0..n {
+                for q in lists.of(i) {
+                    nbr.push(q.j);
+                    pair.extend([q.dx, q.dy, q.f]);
+                }
+                row.push(nbr.len() as u32);
+            }
+            refilled.fill_from_csr(&row, &nbr, &pair);
+            assert_eq!(refilled.len(), n);
+            assert_eq!(refilled.pair_count(), lists.pair_count());
+            for i in 0..n {
+                assert_eq!(refilled.of(i), lists.of(i), "row {i} of {n}");
+            }
+        }
+    }
+
     proptest! {
         /// Cell-grid lists equal brute force on random sets with mixed h (factor 3 range).
         #[test]
