@@ -441,10 +441,8 @@ fn validate(args: ValidateArgs) -> ExitCode {
     }
 }
 
-/// `isph validate dam-break`: run (or with --report-only redraw) and write the report;
-/// exit 3 when a run stopped early (the report is written all the same).
-fn validate_dam_break(args: ValidateArgs) -> ExitCode {
-    use isph::validate_dam_break as db;
+/// Exit 2 naming the first option given that only `cylinder-steady` takes.
+fn only_common_options(args: &ValidateArgs, study: &str) -> Result<(), ExitCode> {
     for (name, given) in [
         ("--height", args.height.is_some()),
         ("--cfl", args.cfl.is_some()),
@@ -455,9 +453,19 @@ fn validate_dam_break(args: ValidateArgs) -> ExitCode {
         ("--laplacian", args.laplacian.is_some()),
     ] {
         if given {
-            eprintln!("error: `{name}` is an option of cylinder-steady, not of dam-break");
-            return ExitCode::from(2);
+            eprintln!("error: `{name}` is an option of cylinder-steady, not of {study}");
+            return Err(ExitCode::from(2));
         }
+    }
+    Ok(())
+}
+
+/// `isph validate dam-break`: run (or with --report-only redraw) and write the report;
+/// exit 3 when a run stopped early (the report is written all the same).
+fn validate_dam_break(args: ValidateArgs) -> ExitCode {
+    use isph::validate_dam_break as db;
+    if let Err(code) = only_common_options(&args, "dam-break") {
+        return code;
     }
     let dx = if args.dx.is_empty() {
         db::DEFAULT_DX.to_vec()
@@ -523,19 +531,8 @@ fn validate_dam_break(args: ValidateArgs) -> ExitCode {
 /// when a run stopped early (the report is written all the same).
 fn validate_table1(args: ValidateArgs) -> ExitCode {
     use isph::validate_table1 as t1;
-    for (name, given) in [
-        ("--height", args.height.is_some()),
-        ("--cfl", args.cfl.is_some()),
-        ("--upstream", args.upstream.is_some()),
-        ("--downstream", args.downstream.is_some()),
-        ("--compare", !args.compare.is_empty()),
-        ("--reference", args.reference.is_some()),
-        ("--laplacian", args.laplacian.is_some()),
-    ] {
-        if given {
-            eprintln!("error: `{name}` is an option of cylinder-steady, not of table1");
-            return ExitCode::from(2);
-        }
+    if let Err(code) = only_common_options(&args, "table1") {
+        return code;
     }
     let dx = if args.dx.is_empty() {
         t1::DEFAULT_DX.to_vec()

@@ -431,6 +431,20 @@ mod tests {
         }
     }
 
+    /// `n` fluid particles scattered over 6 x 4 (a low-discrepancy pattern) with three
+    /// smoothing lengths.
+    fn scattered(n: usize) -> Particles {
+        let mut p = Particles::default();
+        for k in 0..n {
+            let (x, y) = (
+                (k as f64 * 0.618).fract() * 6.0,
+                (k as f64 * 0.414).fract() * 4.0,
+            );
+            p.push(Kind::Fluid, x, y, 0.01, 0.08 + 0.02 * (k % 3) as f64);
+        }
+        p
+    }
+
     /// Checks: lists over several blocks of rows (and rebuilt into used storage with
     /// fewer rows) hold exactly the brute-force neighbours of every particle, rows
     /// starting at a block boundary included.
@@ -439,14 +453,7 @@ mod tests {
         let period = Periodicity::none();
         let mut lists = NeighbourLists::default();
         for n in [3 * LIST_BLOCK + 17, LIST_BLOCK + 1] {
-            let mut p = Particles::default();
-            for k in 0..n {
-                let (x, y) = (
-                    (k as f64 * 0.618).fract() * 6.0,
-                    (k as f64 * 0.414).fract() * 4.0,
-                );
-                p.push(Kind::Fluid, x, y, 0.01, 0.08 + 0.02 * (k % 3) as f64);
-            }
+            let mut p = scattered(n);
             let grid = sort_into_cells(&mut p, &period);
             build_lists(&p, &grid, &period, &mut lists);
             assert_eq!(lists.len(), n);
@@ -468,14 +475,7 @@ mod tests {
         let period = Periodicity::none();
         let mut refilled = NeighbourLists::default();
         for n in [3 * LIST_BLOCK + 17, LIST_BLOCK + 1] {
-            let mut p = Particles::default();
-            for k in 0..n {
-                let (x, y) = (
-                    (k as f64 * 0.618).fract() * 6.0,
-                    (k as f64 * 0.414).fract() * 4.0,
-                );
-                p.push(Kind::Fluid, x, y, 0.01, 0.08 + 0.02 * (k % 3) as f64);
-            }
+            let mut p = scattered(n);
             let lists = sorted_lists(&mut p, &period);
             let (mut row, mut nbr, mut pair) = (vec![0u32], Vec::new(), Vec::new());
             for i in 0..n {

@@ -246,6 +246,26 @@ impl DrawingBackend for PngBackend<'_> {
     }
 }
 
+/// Draw `caption` centred in the title strip `area` (`width` wide, `height` high) with
+/// `font`: the run picture and the snapshot pictures share it.
+pub(crate) fn draw_title<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    caption: &str,
+    font: &TextStyle<'_>,
+    (width, height): (u32, u32),
+) -> io::Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let (tw, th) = area.estimate_text_size(caption, font).map_err(draw_err)?;
+    let at = (
+        ((width as i32 - tw as i32) / 2).max(0),
+        (height as i32 - th as i32) / 2 + 4,
+    );
+    area.draw_text(caption, font, at).map_err(draw_err)?;
+    Ok(())
+}
+
 /// A plotters drawing error as an I/O error.
 pub(crate) fn draw_err<E: std::error::Error + Send + Sync>(
     e: DrawingAreaErrorKind<E>,

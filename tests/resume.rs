@@ -59,6 +59,19 @@ fn wait_for(path: &Path, child: &mut Child) {
     }
 }
 
+/// Run `case` slowly into `out`, SIGKILL it `linger_ms` after the checkpoint of `step`
+/// appears, and check that it died by the signal before finishing.
+fn kill_after_checkpoint(case: &Path, out: &Path, step: usize, linger_ms: u64) {
+    let mut child = spawn_slow(case, out);
+    let ckpt = out.join("checkpoints").join(format!("step-{step:08}.ckpt"));
+    wait_for(&ckpt, &mut child);
+    std::thread::sleep(Duration::from_millis(linger_ms));
+    child.kill().unwrap(); // SIGKILL
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), None, "killed by a signal, not finished");
+    assert!(!out.join("summary.json").exists(), "killed mid-way");
+}
+
 /// The uninterrupted reference run, shared by the tests (run once).
 fn reference() -> &'static Path {
     static REF: OnceLock<PathBuf> = OnceLock::new();
@@ -172,16 +185,7 @@ fn resume_after_sigkill_is_bit_identical() {
     let dir = temp_dir("sigkill");
     let case = case_file(&dir, "tiny.toml", &tiny());
     let out = dir.join("run");
-    let mut child = spawn_slow(&case, &out);
-    wait_for(
-        &out.join("checkpoints").join("step-00000030.ckpt"),
-        &mut child,
-    );
-    std::thread::sleep(Duration::from_millis(60));
-    child.kill().unwrap(); // SIGKILL
-    let status = child.wait().unwrap();
-    assert_eq!(status.code(), None, "killed by a signal, not finished");
-    assert!(!out.join("summary.json").exists(), "killed mid-way");
+    kill_after_checkpoint(&case, &out, 30, 60);
     let written = rows(&out);
     assert!((30..77).contains(&written), "{written} rows");
 
@@ -474,15 +478,7 @@ fn probes_and_vorticity_resume_bit_identically() {
     assert!(summary.get("surface_frequency").is_some(), "{summary}");
 
     let out = dir.join("run");
-    let mut child = spawn_slow(&case, &out);
-    wait_for(
-        &out.join("checkpoints").join("step-00000030.ckpt"),
-        &mut child,
-    );
-    std::thread::sleep(Duration::from_millis(60));
-    child.kill().unwrap();
-    child.wait().unwrap();
-    assert!(!out.join("summary.json").exists(), "killed mid-way");
+    kill_after_checkpoint(&case, &out, 30, 60);
     assert_exit(&isph(&["run", "--resume", arg(&out), "-q"]), 0);
     assert_same_outputs(&reference, &out);
     fs::remove_dir_all(&dir).unwrap();
@@ -534,15 +530,7 @@ fn open_boundary_run_resumes_bit_identically() {
     assert!(summary["mean_cd"].as_f64().unwrap() > 0.0, "{summary}");
     assert!(summary["blockage"].as_f64().unwrap() == 0.25, "{summary}");
     let out = dir.join("run");
-    let mut child = spawn_slow(&case, &out);
-    wait_for(
-        &out.join("checkpoints").join("step-00000020.ckpt"),
-        &mut child,
-    );
-    std::thread::sleep(Duration::from_millis(40));
-    child.kill().unwrap();
-    child.wait().unwrap();
-    assert!(!out.join("summary.json").exists(), "killed mid-way");
+    kill_after_checkpoint(&case, &out, 20, 40);
     assert!(
         forces_rows(&out) >= 20,
         "forces.csv written as the run went"
@@ -601,15 +589,7 @@ fn zoned_run_with_splits_and_merges_resumes_bit_identically() {
         "splits and merges on both sides of the checkpoint: {before:?} {after:?}"
     );
     let out = dir.join("run");
-    let mut child = spawn_slow(&case, &out);
-    wait_for(
-        &out.join("checkpoints").join("step-00000020.ckpt"),
-        &mut child,
-    );
-    std::thread::sleep(Duration::from_millis(40));
-    child.kill().unwrap();
-    child.wait().unwrap();
-    assert!(!out.join("summary.json").exists(), "killed mid-way");
+    kill_after_checkpoint(&case, &out, 20, 40);
     assert_exit(&isph(&["run", "--resume", arg(&out), "-q"]), 0);
     assert_same_outputs(&reference, &out);
     fs::remove_dir_all(&dir).unwrap();

@@ -440,38 +440,11 @@ fn still_water_in_the_open_channel_stays_flat_and_hydrostatic() {
     let text = isph::testing::open_channel(2.0, false, tables);
     let mut sim = Simulation::new(parse_case(&text, "c.toml").unwrap());
     let (level, depth, g) = (0.95, 0.95, 1.0);
-    let water = |sim: &Simulation| {
-        let p = &sim.particles;
-        (0..p.len())
-            .filter(|&i| matches!(p.kind[i], Kind::Fluid | Kind::Outlet))
-            .count()
-    };
     let w0 = water(&sim);
     let t_end = 20.0 * 2.0 / sim.params.u_ref;
     while sim.t < t_end {
         sim.advance().unwrap();
-        let p = &sim.particles;
-        for i in (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid) {
-            if p.is_free_surface(i) {
-                assert!(
-                    (p.y[i] - level).abs() < 0.01 * depth,
-                    "surface at ({:.3}, {:.3}), t = {:.3}",
-                    p.x[i],
-                    p.y[i],
-                    sim.t
-                );
-            } else {
-                let want = g * (level - p.y[i]);
-                assert!(
-                    (p.p[i] - want).abs() < 0.01 * g * level,
-                    "p {} vs {want} at ({:.3}, {:.3}), t = {:.3}",
-                    p.p[i],
-                    p.x[i],
-                    p.y[i],
-                    sim.t
-                );
-            }
-        }
+        assert_flat_and_hydrostatic(&sim, level, depth, g);
         assert_eq!(water(&sim), w0, "t = {:.3}", sim.t);
     }
 }
@@ -512,42 +485,51 @@ fn uniform_flow_in_the_open_channel_stays_flat_and_hydrostatic() {
     case.physics.re = 1e4;
     let mut sim = Simulation::new(case);
     let (level, depth, g) = (0.95, 0.95, 1.0);
-    let water = |sim: &Simulation| {
-        let p = &sim.particles;
-        (0..p.len())
-            .filter(|&i| matches!(p.kind[i], Kind::Fluid | Kind::Outlet))
-            .count() as f64
-    };
-    let w0 = water(&sim);
+    let w0 = water(&sim) as f64;
     while sim.t < 20.0 * 2.0 / u {
         sim.advance().unwrap();
-        let p = &sim.particles;
-        for i in (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid) {
-            if p.is_free_surface(i) {
-                assert!(
-                    (p.y[i] - level).abs() < 0.01 * depth,
-                    "surface at ({:.3}, {:.3}), t = {:.3}",
-                    p.x[i],
-                    p.y[i],
-                    sim.t
-                );
-            } else {
-                let want = g * (level - p.y[i]);
-                assert!(
-                    (p.p[i] - want).abs() < 0.01 * g * level,
-                    "p {} vs {want} at ({:.3}, {:.3}), t = {:.3}",
-                    p.p[i],
-                    p.x[i],
-                    p.y[i],
-                    sim.t
-                );
-            }
-        }
-        let w = water(&sim);
+        assert_flat_and_hydrostatic(&sim, level, depth, g);
+        let w = water(&sim) as f64;
         assert!(
             (w - w0).abs() <= 0.005 * w0,
             "water {w} vs {w0}, t = {:.3}",
             sim.t
         );
+    }
+}
+
+/// The water of an open channel: fluid and outlet particles.
+fn water(sim: &Simulation) -> usize {
+    let p = &sim.particles;
+    (0..p.len())
+        .filter(|&i| matches!(p.kind[i], Kind::Fluid | Kind::Outlet))
+        .count()
+}
+
+/// Every fluid particle on the free surface within 1% of the depth of `level`, every
+/// other within 1% of rho g level of the hydrostatic pressure g (level - y) (issue 11's
+/// Done-when bounds).
+fn assert_flat_and_hydrostatic(sim: &Simulation, level: f64, depth: f64, g: f64) {
+    let p = &sim.particles;
+    for i in (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid) {
+        if p.is_free_surface(i) {
+            assert!(
+                (p.y[i] - level).abs() < 0.01 * depth,
+                "surface at ({:.3}, {:.3}), t = {:.3}",
+                p.x[i],
+                p.y[i],
+                sim.t
+            );
+        } else {
+            let want = g * (level - p.y[i]);
+            assert!(
+                (p.p[i] - want).abs() < 0.01 * g * level,
+                "p {} vs {want} at ({:.3}, {:.3}), t = {:.3}",
+                p.p[i],
+                p.x[i],
+                p.y[i],
+                sim.t
+            );
+        }
     }
 }

@@ -12,7 +12,9 @@
 use crate::io::raster::{Canvas, Rgb};
 use crate::io::write_atomic;
 use crate::particles::{Kind, Particles};
-use crate::plot::{draw_err, encode_png, register_font, tick_format, PngBackend, FAMILY};
+use crate::plot::{
+    draw_err, draw_title, encode_png, register_font, tick_format, PngBackend, FAMILY,
+};
 use crate::scheme::Simulation;
 use base64::Engine;
 use plotters::coord::Shift;
@@ -200,19 +202,7 @@ where
     let (main, bar) = rest.split_vertically(2 * MARGIN + lay.plot.1 + X_AREA);
     let caption = format!("t = {}: fluid coloured by speed |u|; walls grey", label(t));
     let title_font = (FAMILY, 1.15 * TEXT).into_font().color(&INK);
-    let (tw, th) = title
-        .estimate_text_size(&caption, &title_font)
-        .map_err(draw_err)?;
-    title
-        .draw_text(
-            &caption,
-            &title_font,
-            (
-                ((WIDTH as i32 - tw as i32) / 2).max(0),
-                (TITLE_H as i32 - th as i32) / 2 + 4,
-            ),
-        )
-        .map_err(draw_err)?;
+    draw_title(&title, &caption, &title_font, (WIDTH, TITLE_H))?;
 
     let mut chart = ChartBuilder::on(&main)
         .margin(MARGIN)

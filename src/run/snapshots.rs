@@ -20,7 +20,9 @@ use crate::config::Body;
 use crate::diagnostics::surface::SURFACE_FRACTION;
 use crate::diagnostics::vorticity::{self, GridField};
 use crate::io::write_atomic;
-use crate::plot::{draw_err, encode_png, register_font, tick_format, PngBackend, FAMILY};
+use crate::plot::{
+    draw_err, draw_title, encode_png, register_font, tick_format, PngBackend, FAMILY,
+};
 use crate::scheme::Simulation;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -216,19 +218,7 @@ where
         LEVELS as f64 * LEVEL_STEP
     );
     let title_font = (FAMILY, 1.1 * TEXT).into_font().color(&INK);
-    let (tw, th) = title
-        .estimate_text_size(&caption, &title_font)
-        .map_err(draw_err)?;
-    title
-        .draw_text(
-            &caption,
-            &title_font,
-            (
-                ((WIDTH as i32 - tw as i32) / 2).max(0),
-                (TITLE_H as i32 - th as i32) / 2 + 4,
-            ),
-        )
-        .map_err(draw_err)?;
+    draw_title(&title, &caption, &title_font, (WIDTH, TITLE_H))?;
     let mut chart = ChartBuilder::on(&main)
         .margin(MARGIN)
         .x_label_area_size(X_AREA)
