@@ -441,6 +441,16 @@ fn validate(args: ValidateArgs) -> ExitCode {
     }
 }
 
+/// `--t-end` as given, or exit 2 unless it is a positive number.
+fn positive_t_end(t_end: f64) -> Result<f64, ExitCode> {
+    if t_end > 0.0 && t_end.is_finite() {
+        Ok(t_end)
+    } else {
+        eprintln!("error: `--t-end` = {t_end}: must be a positive number");
+        Err(ExitCode::from(2))
+    }
+}
+
 /// Exit 2 naming the first option given that only `cylinder-steady` takes.
 fn only_common_options(args: &ValidateArgs, study: &str) -> Result<(), ExitCode> {
     for (name, given) in [
@@ -487,11 +497,10 @@ fn validate_dam_break(args: ValidateArgs) -> ExitCode {
             return ExitCode::from(2);
         }
     }
-    let t_end = args.t_end.unwrap_or(8.0);
-    if !(t_end > 0.0 && t_end.is_finite()) {
-        eprintln!("error: `--t-end` = {t_end}: must be a positive number");
-        return ExitCode::from(2);
-    }
+    let t_end = match positive_t_end(args.t_end.unwrap_or(8.0)) {
+        Ok(t) => t,
+        Err(code) => return code,
+    };
     let out = args.out.unwrap_or_else(|| PathBuf::from("paper/dam-break"));
     let done = if args.report_only {
         db::report_only(&out)
@@ -547,11 +556,10 @@ fn validate_table1(args: ValidateArgs) -> ExitCode {
             return ExitCode::from(2);
         }
     }
-    let t_end = args.t_end.unwrap_or(t1::DEFAULT_T_END);
-    if !(t_end > 0.0 && t_end.is_finite()) {
-        eprintln!("error: `--t-end` = {t_end}: must be a positive number");
-        return ExitCode::from(2);
-    }
+    let t_end = match positive_t_end(args.t_end.unwrap_or(t1::DEFAULT_T_END)) {
+        Ok(t) => t,
+        Err(code) => return code,
+    };
     let out = args.out.unwrap_or_else(|| PathBuf::from("paper/table1"));
     let done = if args.report_only {
         t1::report_only(&out)
