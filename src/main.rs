@@ -441,6 +441,20 @@ fn validate(args: ValidateArgs) -> ExitCode {
     }
 }
 
+/// Print a study's pass/fail lines and where its report is; exit 3 when a run stopped
+/// early (the report is written all the same).
+fn print_criteria(criteria: &[isph::validate::Criterion], out: &Path, stopped: bool) -> ExitCode {
+    for c in criteria {
+        println!("{} {}: {}", c.verdict(), c.name, c.value);
+    }
+    println!("report: {}", out.join("report.md").display());
+    if stopped {
+        ExitCode::from(3)
+    } else {
+        ExitCode::SUCCESS
+    }
+}
+
 /// `--t-end` as given, or exit 2 unless it is a positive number.
 fn positive_t_end(t_end: f64) -> Result<f64, ExitCode> {
     if t_end > 0.0 && t_end.is_finite() {
@@ -514,20 +528,8 @@ fn validate_dam_break(args: ValidateArgs) -> ExitCode {
     };
     match done {
         Ok(runs) => {
-            for c in db::criteria(&runs, &db::reference()[0]) {
-                println!(
-                    "{} {}: {}",
-                    if c.pass { "PASS" } else { "FAIL" },
-                    c.name,
-                    c.value
-                );
-            }
-            println!("report: {}", out.join("report.md").display());
-            if runs.iter().any(|r| r.failure.is_some()) {
-                ExitCode::from(3)
-            } else {
-                ExitCode::SUCCESS
-            }
+            let stopped = runs.iter().any(|r| r.failure.is_some());
+            print_criteria(&db::criteria(&runs, &db::reference()[0]), &out, stopped)
         }
         Err(e) => {
             eprintln!("error: {e}");
@@ -573,20 +575,8 @@ fn validate_table1(args: ValidateArgs) -> ExitCode {
     };
     match done {
         Ok(runs) => {
-            for c in t1::criteria(&runs, &t1::reference()) {
-                println!(
-                    "{} {}: {}",
-                    if c.pass { "PASS" } else { "FAIL" },
-                    c.name,
-                    c.value
-                );
-            }
-            println!("report: {}", out.join("report.md").display());
-            if runs.iter().any(|r| r.failure.is_some()) {
-                ExitCode::from(3)
-            } else {
-                ExitCode::SUCCESS
-            }
+            let stopped = runs.iter().any(|r| r.failure.is_some());
+            print_criteria(&t1::criteria(&runs, &t1::reference()), &out, stopped)
         }
         Err(e) => {
             eprintln!("error: {e}");

@@ -376,6 +376,26 @@ pub fn load_fv_reference(path: Option<&Path>) -> std::result::Result<FvReference
     }
 }
 
+/// One pass/fail criterion of a study's report: its statement, whether it holds, and the
+/// measured value (the dam-break and Table 1 studies).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Criterion {
+    pub name: String,
+    pub pass: bool,
+    pub value: String,
+}
+
+impl Criterion {
+    /// "PASS" or "FAIL".
+    pub fn verdict(&self) -> &'static str {
+        if self.pass {
+            "PASS"
+        } else {
+            "FAIL"
+        }
+    }
+}
+
 /// `v` with `digits` decimals, or "n/a".
 pub(crate) fn fmt_opt(v: Option<f64>, digits: usize) -> String {
     v.map(|x| format!("{x:.digits$}"))

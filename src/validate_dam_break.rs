@@ -14,6 +14,7 @@ use crate::plot::{Plot, Series, Style, PALETTE};
 use crate::provenance::Provenance;
 use crate::scheme::Simulation;
 use crate::validate::fmt_opt;
+pub use crate::validate::Criterion;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -333,14 +334,6 @@ pub fn at_t(r: &Run, t_big: f64, q: impl Fn(&Sample) -> Option<f64>) -> Option<f
     Some(v0 + (v1 - v0) * (t_big - t0) / (t1 - t0))
 }
 
-/// One pass/fail criterion: its statement, whether it holds, and the measured value.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Criterion {
-    pub name: String,
-    pub pass: bool,
-    pub value: String,
-}
-
 /// The issue's criteria on the runs (sorted coarse to fine).
 pub fn criteria(runs: &[Run], mm: &RefSeries) -> Vec<Criterion> {
     let mut c = Vec::new();
@@ -501,12 +494,7 @@ pub fn report(runs: &[Run], figures: &[(String, String)]) -> String {
     }
     s.push_str("## Pass criteria (issue 8)\n\n");
     for c in criteria(runs, mm) {
-        s.push_str(&format!(
-            "- **{}** {}: {}\n",
-            if c.pass { "PASS" } else { "FAIL" },
-            c.name,
-            c.value
-        ));
+        s.push_str(&format!("- **{}** {}: {}\n", c.verdict(), c.name, c.value));
     }
     s.push_str("\n## Runs\n\n| dx | particles (fluid) | steps | t reached (T) | status | wall time | impact on the far wall (T) | max fluid particles < dx/4 from a wall | smallest fluid-wall distance / dx |\n|---|---|---|---|---|---|---|---|---|\n");
     for r in runs {

@@ -21,6 +21,7 @@ use crate::plot::{markdown_figure, Plot, Series as Curve, Style, PALETTE};
 use crate::provenance::Provenance;
 use crate::run::{run_case, RunError, RunOptions, RunStatus, RunSummary};
 use crate::validate::fmt_opt;
+pub use crate::validate::Criterion;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -310,14 +311,6 @@ pub fn diff_percent(v: f64, reference: f64) -> f64 {
     100.0 * (v - reference) / reference.abs()
 }
 
-/// A pass/fail line.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Criterion {
-    pub name: String,
-    pub pass: bool,
-    pub value: String,
-}
-
 /// Issue 11's criteria on `runs` (coarse to fine, as [`table1`] orders them).
 pub fn criteria(runs: &[Run], r: &Reference) -> Vec<Criterion> {
     let mut out = Vec::new();
@@ -452,12 +445,7 @@ pub fn report(runs: &[Run], figures: &[(String, String)]) -> String {
     }
     s.push_str("\n## Criteria (issue 11)\n\n");
     for c in criteria(runs, &r) {
-        s.push_str(&format!(
-            "- **{}** {}: {}\n",
-            if c.pass { "PASS" } else { "FAIL" },
-            c.name,
-            c.value
-        ));
+        s.push_str(&format!("- **{}** {}: {}\n", c.verdict(), c.name, c.value));
     }
     let paper_cl: Vec<String> = r
         .paper
