@@ -39,6 +39,11 @@ pub struct NeighbourLists {
     blocks: Vec<Vec<Pair>>,
     /// Pairs in all blocks.
     total: usize,
+    /// Smallest |x_ij|^2 of each block's pairs, and over all blocks (infinite without
+    /// pairs): what the time step's shifting limit needs to know of the closest pair
+    /// (`scheme::time_step::PairFloor`), kept while the pairs are made.
+    block_min_r2: Vec<f64>,
+    min_r2: f64,
 }
 
 impl NeighbourLists {
@@ -65,6 +70,11 @@ impl NeighbourLists {
     pub fn mean_count(&self) -> f64 {
         self.total as f64 / self.len().max(1) as f64
     }
+    /// The smallest squared pair distance |x_ij|^2 over all rows (infinite without
+    /// pairs), as computed from the pairs' (dx, dy).
+    pub fn min_r2(&self) -> f64 {
+        self.min_r2
+    }
 }
 
 impl NeighbourLists {
@@ -75,21 +85,35 @@ impl NeighbourLists {
         let n = row.len().saturating_sub(1);
         self.end.resize(n, 0);
         self.blocks.resize_with(n.div_ceil(LIST_BLOCK), Vec::new);
-        for (b, pairs) in self.blocks.iter_mut().enumerate() {
+        self.block_min_r2.resize(self.blocks.len(), f64::INFINITY);
+        for (b, (pairs, min_r2)) in self
+            .blocks
+            .iter_mut()
+            .zip(self.block_min_r2.iter_mut())
+            .enumerate()
+        {
             pairs.clear();
+            *min_r2 = f64::INFINITY;
             for i in b * LIST_BLOCK..((b + 1) * LIST_BLOCK).min(n) {
                 for k in row[i] as usize..row[i + 1] as usize {
-                    pairs.push(Pair {
+                    let q = Pair {
                         j: nbr[k],
                         dx: pair[3 * k],
                         dy: pair[3 * k + 1],
                         f: pair[3 * k + 2],
-                    });
+                    };
+                    *min_r2 = min_r2.min(q.r2());
+                    pairs.push(q);
                 }
                 self.end[i] = pairs.len() as u32;
             }
         }
         self.total = nbr.len();
+        self.min_r2 = self
+            .block_min_r2
+            .iter()
+            .cloned()
+            .fold(f64::INFINITY, f64::min);
     }
 }
 
@@ -289,7 +313,7 @@ pub fn build_lists(
     lists: &mut NeighbourLists,
 ) {
     let n = p.len();
-    let visit_pairs = |i: usize, out: &mut Vec<Pair>| {
+    let visit_pairs = |i: usize, out: &mut Vec<Pair>, min_r2: &mut f64| {
         let (xi, yi, hi) = (p.x[i], p.y[i], p.h[i]);
         grid.for_each_near(xi, yi, |k| {
             let j = k as usize;
@@ -301,6 +325,7 @@ pub fn build_lists(
             let r2 = dx * dx + dy * dy;
             let s = kernel::SUPPORT * hij;
             if r2 < s * s {
+                *min_r2 = min_r2.min(r2);
                 out.push(Pair {
                     j: k,
                     dx,
@@ -312,20 +337,28 @@ pub fn build_lists(
     };
     lists.end.resize(n, 0);
     lists.blocks.resize_with(n.div_ceil(LIST_BLOCK), Vec::new);
+    lists.block_min_r2.resize(lists.blocks.len(), f64::INFINITY);
     lists
         .end
         .par_chunks_mut(LIST_BLOCK)
         .zip(lists.blocks.par_iter_mut())
+        .zip(lists.block_min_r2.par_iter_mut())
         .enumerate()
-        .for_each(|(b, (end, pairs))| {
+        .for_each(|(b, ((end, pairs), min_r2))| {
             pairs.clear();
+            *min_r2 = f64::INFINITY;
             for (k, e) in end.iter_mut().enumerate() {
-                visit_pairs(b * LIST_BLOCK + k, pairs);
+                visit_pairs(b * LIST_BLOCK + k, pairs, min_r2);
                 // At most LIST_BLOCK rows of tens of pairs: far below 2^32.
                 *e = pairs.len() as u32;
             }
         });
     lists.total = lists.blocks.iter().map(Vec::len).sum();
+    lists.min_r2 = lists
+        .block_min_r2
+        .iter()
+        .cloned()
+        .fold(f64::INFINITY, f64::min);
 }
 
 #[cfg(test)]
@@ -419,6 +452,7 @@ mod tests {
         assert!(cells.windows(2).all(|w| w[0] <= w[1]));
         let mut lists = NeighbourLists::default();
         build_lists(&p, &grid, &period, &mut lists);
+        let mut min_r2 = f64::INFINITY;
         for i in 0..p.len() {
             let mut got: Vec<u32> = lists.of(i).iter().map(|q| q.j).collect();
             got.sort();
@@ -427,8 +461,11 @@ mod tests {
                 let (dx, dy) =
                     period.min_image(p.x[q.j as usize] - p.x[i], p.y[q.j as usize] - p.y[i]);
                 assert!((q.dx - dx).abs() < 1e-12 && (q.dy - dy).abs() < 1e-12);
+                min_r2 = min_r2.min(q.r2());
             }
         }
+        // The closest pair is the pairs' own minimum, bit for bit.
+        assert_eq!(lists.min_r2(), min_r2);
     }
 
     /// `n` fluid particles scattered over 6 x 4 (a low-discrepancy pattern) with three
@@ -465,6 +502,11 @@ mod tests {
                 total += got.len();
             }
             assert_eq!(lists.pair_count(), total);
+            // Over every block (the storage held more blocks before the second size).
+            let min_r2 = (0..n)
+                .flat_map(|i| lists.of(i).iter().map(Pair::r2))
+                .fold(f64::INFINITY, f64::min);
+            assert_eq!(lists.min_r2(), min_r2, "{n} rows");
         }
     }
 
@@ -488,6 +530,7 @@ mod tests {
             refilled.fill_from_csr(&row, &nbr, &pair);
             assert_eq!(refilled.len(), n);
             assert_eq!(refilled.pair_count(), lists.pair_count());
+            assert_eq!(refilled.min_r2(), lists.min_r2());
             for i in 0..n {
                 assert_eq!(refilled.of(i), lists.of(i), "row {i} of {n}");
             }

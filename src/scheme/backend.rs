@@ -31,7 +31,10 @@
 //! [`Backend::resized`]; a case without zones never resizes).
 //! The time step `dt` is computed above the seam from the host store
 //! ([`Simulation::time_step`](super::Simulation::time_step)): a device backend
-//! downloads the velocities it needs or reports `max |u|` through [`StepTotals`].
+//! downloads the velocities it needs or reports `max |u|` through [`StepTotals`]. It
+//! asks the backend for one number more, a floor on the pair distances
+//! ([`Backend::pair_distance_floor`]), which lets it skip the shifting limit's search
+//! where that cannot bind; a backend that gives none (None) costs only the search.
 //!
 //! The linear solves keep their preconditioners across steps while they converge
 //! well ([`PreconditionerSlot`](super::solve::PreconditionerSlot)). A checkpoint
@@ -214,6 +217,14 @@ pub trait Backend {
     ) -> Result<(), StepError>;
     /// The [`StepTotals`] reduction over the fluid particles.
     fn statistics(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) -> StepTotals;
+    /// A lower bound on the distance of every pair of particles at the host store's
+    /// current positions, from what the backend's last neighbour search saw
+    /// ([`PairFloor`](super::time_step::PairFloor)); None where it keeps no such record
+    /// (the default). The time step skips its shifting-limit search where this bound
+    /// proves that the limit cannot set the step.
+    fn pair_distance_floor(&self, _p: &Particles, _period: &Periodicity) -> Option<f64> {
+        None
+    }
     /// The kept preconditioners' state, for a checkpoint.
     fn solver_state(&self) -> SolverState;
     /// Take a checkpoint's [`SolverState`]: rebuild the preconditioners it describes.

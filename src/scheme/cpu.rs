@@ -8,12 +8,13 @@ use super::predictor::{self, PredictorVectors, ViscousWork};
 use super::pressure::{self, Near, PressureVectors, PressureWork};
 use super::shifting::{self, GhostSet, Ghosts};
 use super::solve::{Choice, SolverState, System};
+use super::time_step::PairFloor;
 use super::{absorption, boundary, free_surface, StepError};
 use crate::diagnostics::wall_distance;
 use crate::linalg::{BicgstabWorkspace, SolveStats};
 use crate::neighbours::{self, CellGrid};
 use crate::operators;
-use crate::particles::{Kind, Particles, ReorderScratch};
+use crate::particles::{Kind, Particles, Periodicity, ReorderScratch};
 use crate::setup;
 
 /// Arrays reused every step, sized by the first steps.
@@ -69,6 +70,8 @@ impl Workspace {
 #[derive(Debug, Default)]
 pub struct CpuBackend {
     work: Workspace,
+    /// The state at the last neighbour lists, for [`Backend::pair_distance_floor`].
+    pairs: PairFloor,
 }
 
 impl Backend for CpuBackend {
@@ -76,8 +79,11 @@ impl Backend for CpuBackend {
         super::BackendInfo::cpu()
     }
 
-    /// The host store is the store: nothing to copy.
-    fn upload(&mut self, _: &mut State<'_>) {}
+    /// The host store is the store: nothing to copy. It may be a new store: the record
+    /// of the last lists is dropped.
+    fn upload(&mut self, _: &mut State<'_>) {
+        self.pairs.invalidate();
+    }
 
     fn download(&mut self, _: &mut State<'_>) {}
 
@@ -87,9 +93,10 @@ impl Backend for CpuBackend {
 
     fn reorder(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
         reorder(s, ctx, &mut self.work.reorder);
-        // The kept preconditioners are of the old order.
+        // The kept preconditioners and the record of the last lists are of the old order.
         self.work.viscous.pc.invalidate();
         self.work.pressure.pc.invalidate();
+        self.pairs.invalidate();
     }
 
     fn intermediate_positions(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
@@ -99,6 +106,11 @@ impl Backend for CpuBackend {
 
     fn neighbours(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
         neighbours_at_positions(s, ctx);
+        self.pairs.record(s.particles, s.lists);
+    }
+
+    fn pair_distance_floor(&self, p: &Particles, period: &Periodicity) -> Option<f64> {
+        self.pairs.distance_floor(p, period)
     }
 
     fn free_surface(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {

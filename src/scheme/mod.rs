@@ -208,6 +208,10 @@ pub struct Simulation {
     pub transfers: open_boundary::Transfers,
     /// The refinement zones of the case on their lattices (empty: uniform particles).
     pub zones: Layout,
+    /// Whether the time step may skip the shifting-limit search where it cannot bind.
+    pub limit_search: time_step::LimitSearch,
+    /// Time steps that skipped that search (for the tests of the skip).
+    searches_skipped: usize,
     /// Steps the state; `advance` knows it only through the [`Backend`] trait.
     backend: Box<dyn Backend + Send>,
 }
@@ -262,6 +266,8 @@ impl Simulation {
             lanes: setup::inlet_lanes(&case),
             transfers: Default::default(),
             zones: Layout::of(&case),
+            limit_search: time_step::LimitSearch::default(),
+            searches_skipped: 0,
             backend: Box::new(CpuBackend::default()),
             case,
         };
@@ -344,7 +350,10 @@ impl Simulation {
 
     /// The time step: CFL, body-force and shifting conditions (`config::schema::Time`),
     /// or the fixed dt of the case. The shifting condition's cell search uses the step's
-    /// grid as scratch: the step rebuilds it at x* before reading it.
+    /// grid as scratch: the step rebuilds it at x* before reading it. The search is
+    /// skipped where a floor on the shifting limit (`time_step::shifting_limit_floor`,
+    /// from the backend's [`Backend::pair_distance_floor`]) reaches the step the other
+    /// criteria give: the limit could not be smaller, so the step is the same bit for bit.
     pub fn time_step(&mut self) -> f64 {
         self.time_step_and_bound().0
     }
@@ -375,6 +384,18 @@ impl Simulation {
         }
         if self.case.shifting.enabled {
             let (sh, u_ref) = (&self.case.shifting, self.params.u_ref);
+            let floor = match self.limit_search {
+                time_step::LimitSearch::Always => None,
+                time_step::LimitSearch::WhereItCanBind => {
+                    self.backend.pair_distance_floor(p, &self.period)
+                }
+            }
+            .map(|r_lo| time_step::shifting_limit_floor(p, r_lo, sh, u_ref));
+            // `shift < best` below cannot hold where shift >= floor >= best.
+            if floor.is_some_and(|f| f >= best.0) {
+                self.searches_skipped += 1;
+                return best;
+            }
             let shift = time_step::shifting_limit(p, &self.period, sh, u_ref, &mut self.grid);
             if shift < best.0 {
                 best = (shift, Criterion::Shifting);
