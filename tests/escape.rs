@@ -108,3 +108,49 @@ fn a_particle_through_the_open_top_is_removed_and_counted() {
     // The next step counts nothing more.
     assert_eq!(sim.advance().unwrap().left_open, 0);
 }
+
+/// Issue 8, the validation dam break's far-wall escape in its smallest form: two
+/// droplets one spacing apart (dx 0.02), 2 dx above the bed, thrown at U = 2.5 along
+/// the bed into the right wall, g = 1 and Re 4.27e4 as in `validation/dam-break.toml`
+/// (they fall about one spacing before they reach the wall). In that case a splash droplet with no fluid
+/// neighbours reaches the wall at 1.6 to 2.5, the contact walls slow it over about ten
+/// steps, and once it is level with the wall line its pair vectors to the boundary
+/// particles lie along the wall, the walls fall to their static bound and it coasts
+/// through (README method notes, "a lone droplet goes through the far wall"). A single
+/// droplet is stopped at 2.5, 4 and 6; the pair is not. Ignored: it fails today
+/// (`fluid particle 0 left the domain through the right wall at (1.020614, 0.043718)`
+/// at t = 0.2287; at U = 4 and 6 too). The fix is to make it pass, not to change its numbers.
+#[test]
+#[ignore = "fails today: issue 8, the lone droplet through the far wall"]
+fn two_droplets_thrown_at_a_wall_stay_in_the_tank() {
+    let text = r#"name = "two-droplets"
+[domain]
+x = [0.0, 1.0]
+y = [0.0, 1.0]
+left = "wall"
+right = "wall"
+bottom = "wall"
+top = "open"
+[[fluid]]
+x = [0.5, 0.54]
+y = [0.04, 0.06]
+[physics]
+re = 42700.0
+gravity = [0.0, -1.0]
+reference_velocity = 2.5
+initial_velocity = "uniform"
+initial_pressure = "zero"
+[resolution]
+dx = 0.02
+[time]
+t_end = 0.5
+"#;
+    let mut sim = Simulation::new(parse_case(text, "two-droplets.toml").unwrap());
+    assert_eq!(sim.particles.count(Kind::Fluid), 2);
+    // The droplets reach the wall at t = 0.19; by t = 0.5 they have had 0.3 to stop.
+    while sim.t < 0.5 {
+        if let Err(e) = sim.advance() {
+            panic!("at t = {:.4}: {e}", sim.t);
+        }
+    }
+}
