@@ -486,8 +486,10 @@ fn uniform_flow_in_the_open_channel_stays_flat_and_hydrostatic() {
     let mut sim = Simulation::new(case);
     let (level, depth, g) = (0.95, 0.95, 1.0);
     let w0 = water(&sim) as f64;
+    let lanes0 = sim.lanes.len();
     while sim.t < 20.0 * 2.0 / u {
         sim.advance().unwrap();
+        assert_eq!(sim.lanes.len(), lanes0, "inlet level, t = {:.3}", sim.t);
         assert_flat_and_hydrostatic(&sim, level, depth, g);
         let w = water(&sim) as f64;
         assert!(
@@ -532,4 +534,71 @@ fn assert_flat_and_hydrostatic(sim: &Simulation, level: f64, depth: f64, g: f64)
             );
         }
     }
+}
+
+/// The shallow-water depth h1 behind a bore that a piston moving at U drives into still
+/// water of depth h0: U = (h1 - h0) sqrt(g (h1 + h0) / (2 h1 h0)) (mass and momentum
+/// across the bore; Stoker, Water Waves, 1957, section 10.6), by bisection.
+fn bore_depth(u: f64, h0: f64, g: f64) -> f64 {
+    let f = |h1: f64| (h1 - h0) * (g * (h1 + h0) / (2.0 * h1 * h0)).sqrt() - u;
+    let (mut lo, mut hi) = (h0, 2.0 * h0 + u * u / g + 1.0);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if f(mid) > 0.0 {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// Issue 11 item 3, the moving inlet level (section 2.7): an inlet stream started into
+/// still water is a piston, and the bore it drives raises the water at the inlet toward
+/// the shallow-water depth h1 (`bore_depth`). The inlet must follow, a lane per spacing
+/// of rise, or it feeds only the old depth. Channel 3 long, 1 deep, dx 0.05, Re 10^4, U
+/// chosen so that h1 - h0 = 4.5 spacings for a full-depth piston.
+///
+/// Bound: 3 or 4 lanes added once the bore has formed (t >= 1.2), through t = 2 (the
+/// bore reaches the outlet layer at t = 2.1). The rule adds a lane at each full spacing
+/// of rise, and the inlet layer holds the surface over it at the inlet's own column
+/// (eq. 27 damps v there), so the inlet feeds U (top + dx/2), up to a spacing less than
+/// the piston's U h1: h1 falls by up to a spacing, and 3 lanes of the 4.5 spacings'
+/// rise is the fewest the rule may give. Without the rule no lane is added.
+/// Measured: +1 at t = 0.32, +2 at 0.60, +3 at 0.90, then 3 to t = 2, the level
+/// 1.13-1.15 over the top lane's 1.125 (h1 for the flux U 1.15 is 1.21; the first
+/// depth behind the layer lags it). The run recycles from t = 1.8 on; the reserve is 15
+/// columns because nothing comes back from the outlet until the flow reaches its
+/// buffer's end, and the inlet feeds about 100 particles a time unit.
+#[test]
+fn an_inlet_stream_into_still_water_raises_the_inlet_level_behind_the_bore() {
+    let (h0, g, dx): (f64, f64, f64) = (1.0, 1.0, 0.05);
+    let rise = 4.5 * dx;
+    let u = rise * (g * (2.0 * h0 + rise) / (2.0 * (h0 + rise) * h0)).sqrt();
+    assert!((bore_depth(u, h0, g) - (h0 + rise)).abs() < 1e-12);
+    let tables = format!(
+        "[inlet]\nvelocity = {u:?}\nreserve_columns = 15\nabsorption = {{ length = 0.5 }}\n\
+         [outlet]\nabsorption = {{ length = 0.5 }}\n"
+    );
+    let text = isph::testing::open_channel(3.0, false, &tables);
+    let mut case = parse_case(&text, "c.toml").unwrap();
+    case.resolution.dx = dx;
+    case.physics.re = 1e4;
+    case.physics.reference_velocity = u;
+    let mut sim = Simulation::new(case);
+    let (lanes0, n) = (sim.lanes.len(), sim.particles.len());
+    while sim.t < 2.0 {
+        let st = sim.advance().unwrap();
+        assert_eq!(sim.particles.len(), n, "the count is kept");
+        assert_eq!(st.inlet_lanes, sim.lanes.len());
+        let added = sim.lanes.len() - lanes0;
+        if sim.t >= 1.2 {
+            assert!(
+                (3..=4).contains(&added),
+                "+{added} lanes at t = {:.3}",
+                sim.t
+            );
+        }
+    }
+    assert!(sim.transfers.recycled > 0, "recycling ran");
 }

@@ -108,6 +108,14 @@ pub struct Inlet {
     /// eqs. 27-28): the fluid velocity relaxed toward the inlet profile at its height.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub absorption: Option<Absorption>,
+    /// The inlet's free-surface level follows the flow (section 2.7, after ref. [41]):
+    /// where the surface at the entrance of the inlet absorption layer (the band one
+    /// layer length wide downstream of it) stands a spacing or more above the top inlet
+    /// lane, a lane is added on top; a spacing or more below, the top lane is removed
+    /// (`scheme::open_boundary::adjust_inlet_level`). Without an inlet absorption layer
+    /// the level is fixed; `false` fixes it always.
+    #[serde(default = "default_true")]
+    pub moving_level: bool,
 }
 
 /// The Blasius layer of the inlet (paper section 3.1: "a velocity profile according to
@@ -155,6 +163,10 @@ pub fn default_inlet_velocity() -> f64 {
 }
 pub fn default_reserve() -> usize {
     3
+}
+
+fn default_true() -> bool {
+    true
 }
 
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]

@@ -77,6 +77,8 @@ pub struct StepRow {
     /// Fluid particles that left through an open side this step and were removed
     /// (`Simulation::remove_through_open_sides`).
     pub left_open: usize,
+    /// Inlet lanes after the step (0 without an inlet): the moving inlet level.
+    pub inlet_lanes: usize,
 }
 
 impl StepRow {
@@ -112,6 +114,7 @@ impl StepRow {
             momentum_x_after_merge: st.refine.after_merge.momentum[0],
             momentum_y_after_merge: st.refine.after_merge.momentum[1],
             left_open: st.left_open,
+            inlet_lanes: st.inlet_lanes,
         }
     }
 }
@@ -528,7 +531,8 @@ mod tests {
     /// The headers of `steps.csv` and `timings.csv` are the row structs' field names, in
     /// the order of the logs of earlier runs (a resumed run checks the header it finds);
     /// the split and merge columns of issue 10 come after the earlier ones, the count of
-    /// particles that left through an open side (issue 8) after those.
+    /// particles that left through an open side (issue 8) after those, then the inlet's
+    /// lanes (issue 11).
     #[test]
     fn log_headers_are_the_row_fields() {
         assert_eq!(
@@ -538,7 +542,8 @@ mod tests {
              pressure_residual,max_div,max_speed,fluid_volume,near_wall,min_wall_distance,\
              splits,merges,volume_before,volume_after_split,volume_after_merge,\
              momentum_x_before,momentum_y_before,momentum_x_after_split,\
-             momentum_y_after_split,momentum_x_after_merge,momentum_y_after_merge,left_open"
+             momentum_y_after_split,momentum_x_after_merge,momentum_y_after_merge,left_open,\
+             inlet_lanes"
         );
         assert_eq!(
             header_of::<TimingRow>().unwrap().join(","),

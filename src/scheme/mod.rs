@@ -68,6 +68,9 @@ pub struct StepStats {
     /// Fluid particles that left through an open side this step, removed
     /// (`Simulation::remove_through_open_sides`).
     pub left_open: usize,
+    /// Inlet lanes after the step (0 without an inlet): the moving inlet level
+    /// (section 2.7), one spacing a lane.
+    pub inlet_lanes: usize,
     /// The split and merge pass at the end of the step (section 2.8): counts, and the
     /// fluid volume and momentum before and after each half.
     pub refine: refine::RefineStats,
@@ -202,8 +205,11 @@ pub struct Simulation {
     pub normal: Vec<[f64; 2]>,
     /// Inlet and outlet lines of the case.
     pub open: open_boundary::OpenBoundaries,
-    /// Inlet lane heights (by lane index).
+    /// Inlet lane heights (by lane index); the top lane follows the flow
+    /// ([`open_boundary::adjust_inlet_level`]).
     pub lanes: Vec<f64>,
+    /// Storage of the inlet-level pass.
+    level_work: open_boundary::LaneWork,
     /// Particles moved between kinds by the open boundaries, since the start.
     pub transfers: open_boundary::Transfers,
     /// The refinement zones of the case on their lattices (empty: uniform particles).
@@ -247,6 +253,7 @@ impl Simulation {
         initial_dt: f64,
     ) -> Simulation {
         let params = Params::of(&case);
+        let lanes = open_boundary::lanes_of(&case, &particles);
         let mut sim = Simulation {
             params,
             period: setup::periodicity(&case),
@@ -259,7 +266,8 @@ impl Simulation {
             geo: Geometry::default(),
             normal: Vec::new(),
             open: open_boundary::OpenBoundaries::of(&case, params.h),
-            lanes: setup::inlet_lanes(&case),
+            lanes,
+            level_work: Default::default(),
             transfers: Default::default(),
             zones: Layout::of(&case),
             backend: Box::new(CpuBackend::default()),
@@ -417,6 +425,24 @@ impl Simulation {
         stats
     }
 
+    /// The moving inlet level of section 2.7 at the step boundary
+    /// ([`open_boundary::adjust_inlet_level`]); particles change lanes, so the backend is
+    /// told as after the split and merge pass.
+    fn adjust_inlet_level(&mut self) {
+        let change = open_boundary::adjust_inlet_level(
+            &mut self.particles,
+            &self.open,
+            &self.case,
+            &mut self.lanes,
+            self.params.dummy_layers,
+            &mut self.level_work,
+        );
+        if change != 0 {
+            let (b, mut s, ctx) = self.parts(0.0);
+            b.resized(&mut s, &ctx);
+        }
+    }
+
     /// Fluid particles beyond an open side of the domain by more than the position
     /// check's slack (one spacing) have left it: splash thrown out through an open top.
     /// An open side is nothing, so nothing brings them back; they are removed at the
@@ -520,9 +546,11 @@ impl Simulation {
         self.step += 1;
         let left_open = self.remove_through_open_sides();
         let refine = self.refine();
+        self.adjust_inlet_level();
         Ok(StepStats {
             refine,
             left_open,
+            inlet_lanes: self.lanes.len(),
             near_wall: totals.near_wall,
             min_wall_distance: totals.min_wall_distance,
             step: self.step,
