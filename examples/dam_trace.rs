@@ -292,6 +292,7 @@ fn explain_shift(s: &State<'_>, ctx: &StepContext<'_>, id: i64) {
         u_ref: ctx.params.u_ref,
         dt: ctx.dt,
         ghost_dx: ctx.params.dx,
+        ghost_h: ctx.params.h,
         ghost_layers: ctx.params.dummy_layers,
     };
     let (gx, gy, _) = shifting::ghosts(p, s.normal, &sp, ctx.period);
@@ -324,7 +325,7 @@ fn explain_shift(s: &State<'_>, ctx: &StepContext<'_>, id: i64) {
         }
         let [nx, ny] = s.normal[o];
         for k in 1..=sp.ghost_layers {
-            let d = k as f64 * sp.ghost_dx;
+            let d = k as f64 * sp.ghost_dx * (p.h[o] / sp.ghost_h);
             let (dx, dy) = (p.x[o] + d * nx - p.x[i], p.y[o] + d * ny - p.y[i]);
             let r = dx.hypot(dy);
             if r < support && (nx != 0.0 || ny != 0.0) {

@@ -13,8 +13,34 @@ use std::f64::consts::PI;
 /// Support radius in units of h.
 pub const SUPPORT: f64 = 2.0;
 
-/// Smoothing length of a pair of particles with different h (arithmetic mean, the
-/// usual symmetrisation for variable-h SPH, e.g. Vacondio et al. 2013).
+/// Smoothing length of a pair of particles with different h: the arithmetic mean, the
+/// usual symmetrisation for variable-h SPH (e.g. Vacondio et al. 2013). The pair i, j
+/// interacts when |x_ij| < 2 h_ij.
+///
+/// # Why the mean, not the larger h (issue 10, item 4)
+/// The paper (sections 2.8 and 2.10) fixes the search, not the pair kernel: its cell
+/// grid has "widths equal to the smoothing length of the largest particle", and only
+/// neighbours "inside the smoothing circle" are listed. Here the cells are
+/// `neighbours::max_support` wide, the largest support in the store, so the search
+/// covers the larger support of every pair whichever pair h is used. Of the pair
+/// kernels that make the operators symmetric (W_ij = W_ji and grad_i W_ij =
+/// -grad_j W_ji, so that the pair lists are mutual and the Laplacian's pair weights
+/// are the same seen from both ends), the mean and the maximum are the usual two. The
+/// paper's operators (eq. 3's corrected gradient, eq. 5's Laplacian with its corrected
+/// normalisation, eqs. 31-34) are corrected per particle with that particle's own
+/// moments, so either choice keeps the corrected gradient exact on linear fields across
+/// a zone edge (`verification/operators.rs`, `two_size_particles_across_a_zone_edge`).
+/// The mean is taken because
+/// - the smoothing scale then changes gradually at a size transition: a particle of
+///   level k meets a level-(k-1) one at 2 h_ij = (1 + sqrt 3) h_k, between the two
+///   supports, where the maximum jumps the fine particle's support from 2 h_k to
+///   2 sqrt 3 h_k on the coarse side;
+/// - the zones' nesting margin (`zones::nest_margin`) is derived from it: levels k and
+///   k - 2 interact within 2 (h_k + 3 h_k) / 2 = 4 h_k, which the margin keeps apart;
+///   with the maximum that reach would be 6 h_k and particles two levels apart could
+///   meet;
+/// - it adds no pairs: on uniform particles both are h, and across an edge the mean
+///   lists fewer pairs.
 #[inline]
 pub fn pair_h(hi: f64, hj: f64) -> f64 {
     0.5 * (hi + hj)

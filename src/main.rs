@@ -207,6 +207,11 @@ struct ValidateArgs {
     /// `[operators] laplacian`) [default: schwaiger].
     #[arg(long, value_name = "NAME")]
     laplacian: Option<String>,
+    /// Refinement zones of the runs: the `[[zone]]` tables of FILE (a case file such as
+    /// validation/cylinder-re40-zones.toml; its other tables are not read), in diameters
+    /// about the cylinder [default: none, uniform particles].
+    #[arg(long, value_name = "FILE")]
+    zones: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -390,6 +395,14 @@ fn validate(args: ValidateArgs) -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    let zones = match args.zones.as_deref().map(isph::validate::read_zones) {
+        None => Vec::new(),
+        Some(Ok(z)) => z,
+        Some(Err(e)) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
     let out = args
         .out
         .unwrap_or_else(|| PathBuf::from("paper/cylinder-steady"));
@@ -404,6 +417,7 @@ fn validate(args: ValidateArgs) -> ExitCode {
         downstream: args.downstream,
         compare: args.compare.clone(),
         laplacian,
+        zones,
     };
     let done = if args.report_only {
         isph::validate::report_only(&out, args.reference.as_deref(), &args.compare)
@@ -475,6 +489,7 @@ fn only_common_options(args: &ValidateArgs, study: &str) -> Result<(), ExitCode>
         ("--compare", !args.compare.is_empty()),
         ("--reference", args.reference.is_some()),
         ("--laplacian", args.laplacian.is_some()),
+        ("--zones", args.zones.is_some()),
     ] {
         if given {
             eprintln!("error: `{name}` is an option of cylinder-steady, not of {study}");

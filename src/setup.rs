@@ -39,6 +39,15 @@ impl Params {
             dummy_layers: layers,
         }
     }
+
+    /// The particle spacing that goes with smoothing length `h`: `dx` times h / h_0.
+    /// Refinement zones (`crate::zones`) give each level its own spacing and h, in the
+    /// ratio of level 0; a particle of level 0 gets `dx` itself (h / h_0 is exactly 1),
+    /// so a case without zones is unchanged bit for bit.
+    #[inline]
+    pub fn spacing(&self, h: f64) -> f64 {
+        self.dx * (h / self.h)
+    }
 }
 
 pub fn periodicity(case: &Case) -> Periodicity {

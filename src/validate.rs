@@ -46,6 +46,28 @@ pub struct Options {
     /// The Laplacian of the runs (`[operators] laplacian`; the case files' default is
     /// Schwaiger's).
     pub laplacian: Laplacian,
+    /// Refinement zones of the runs (`[[zone]]`, paper section 2.8; [`read_zones`]), in
+    /// diameters about the cylinder at the origin; empty: uniform particles of `dx`.
+    pub zones: Vec<crate::config::schema::Zone>,
+}
+
+/// The `[[zone]]` tables of a TOML file (a case file such as
+/// validation/cylinder-re40-zones.toml: its other tables are not read), for
+/// `isph validate cylinder-steady --zones FILE`. They are checked against each run's
+/// case when it starts ([`run_one`]), since their margins depend on dx.
+pub fn read_zones(path: &Path) -> std::result::Result<Vec<crate::config::schema::Zone>, String> {
+    #[derive(serde::Deserialize)]
+    struct ZoneFile {
+        #[serde(default, rename = "zone")]
+        zones: Vec<crate::config::schema::Zone>,
+    }
+    let name = path.display();
+    let text = std::fs::read_to_string(path).map_err(|e| format!("`--zones` {name}: {e}"))?;
+    let f: ZoneFile = toml::from_str(&text).map_err(|e| format!("`--zones` {name}: {e}"))?;
+    if f.zones.is_empty() {
+        return Err(format!("`--zones` {name}: has no [[zone]] table"));
+    }
+    Ok(f.zones)
 }
 
 fn is_schwaiger(l: &Laplacian) -> bool {
@@ -112,6 +134,10 @@ pub struct Result {
     /// step: [singular 3x3 system, free surface] (absent for Schwaiger runs).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub laplacian_fallbacks: Option<[usize; 2]>,
+    /// With refinement zones (`--zones`): the finest spacing, dx / sqrt 3^level of the
+    /// deepest zone (eq. 30), around the cylinder. Absent for uniform particles.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub finest_dx: Option<f64>,
     /// The code and case that made this run ([`Provenance`]); `None` in results written
     /// before it was recorded. The report prints this record, not the current binary's, so
     /// that `--report-only` redraws the same report.
@@ -143,6 +169,13 @@ pub fn run_one(mut case: Case, opts: &Options) -> std::result::Result<Result, St
         for f in &mut case.fluid {
             f.x = x;
         }
+    }
+    if !opts.zones.is_empty() {
+        // Read back through the case-file checks: the zones' margins depend on dx and
+        // on the domain set above.
+        case.zones = opts.zones.clone();
+        case = parse_case(&resolved_toml(&case), "cylinder case with --zones")
+            .map_err(|e| e.to_string())?;
     }
     let re = case.physics.re;
     let d = case.domain.clone();
@@ -220,6 +253,13 @@ pub fn run_one(mut case: Case, opts: &Options) -> std::result::Result<Result, St
         domain_y: d.y,
         blockage: diameter / (d.y[1] - d.y[0]),
         particles: p.len(),
+        finest_dx: sim
+            .zones
+            .rects
+            .iter()
+            .map(|r| r.level)
+            .max()
+            .map(|k| sim.params.dx / crate::zones::RATIO.powi(k as i32)),
         steps: sim.step,
         t_end: sim.t,
         steady,
@@ -617,7 +657,10 @@ fn resolution_table(results: &[Result], others: &[(String, Vec<Result>)]) -> Str
             s.push_str(&format!(
                 "| {name} | {} | {} | {} | [{}, {}] | {:.1}% | {} | {:.3} | {:.3} | {:.3} | {} | {} |\n",
                 r.re,
-                r.dx,
+                match r.finest_dx {
+                    Some(f) => format!("{} (zones, finest {f:.4})", r.dx),
+                    None => r.dx.to_string(),
+                },
                 r.cfl,
                 r.domain_x[0],
                 r.domain_x[1],
@@ -927,6 +970,7 @@ mod tests {
             wall_gap_dx: None,
             laplacian: Laplacian::Schwaiger,
             laplacian_fallbacks: None,
+            finest_dx: None,
             provenance: None,
         }
     }

@@ -154,3 +154,66 @@ fn free_surface_detection_across_a_zone() {
         }
     }
 }
+
+/// A Taylor-Green vortex array in the periodic unit box (dx 1/40, Re 100) with a level-1
+/// zone [0.3, 0.7]^2 in its middle: the vortices carry particles around, across the
+/// zone's edges and back, so that they split and merge with fields that are not
+/// constant (eq. 31 then interpolates real gradients).
+fn vortices_through_a_zone(steps: usize) -> String {
+    format!(
+        "name = \"zone-vortices\"\n[domain]\nx = [0.0, 1.0]\ny = [0.0, 1.0]\n\
+         left = \"periodic\"\nright = \"periodic\"\nbottom = \"periodic\"\ntop = \"periodic\"\n\
+         [[fluid]]\nx = [0.0, 1.0]\ny = [0.0, 1.0]\n\
+         [[zone]]\nx = [0.3, 0.7]\ny = [0.3, 0.7]\nlevel = 1\n\
+         [physics]\nre = 100.0\ninitial_velocity = \"taylor-green\"\n\
+         initial_pressure = \"taylor-green\"\n\
+         [resolution]\ndx = 0.025\n[time]\nt_end = 100.0\nmax_steps = {steps}\n\
+         [free_surface]\nenabled = false\n"
+    )
+}
+
+/// Fluid volume through a long run across zones (the done-when of issue 10: changes by
+/// less than 0.2%): the vortices of [`vortices_through_a_zone`] for 250 steps (t about
+/// 1.2, particles on the vortices' rims go round about once, many cross the zone's
+/// edges both ways). The bound is the issue's (the paper's section 2.8 quotes 0.2% for
+/// an interpolating refinement); by construction a split gives V/3, V/3 and V - 2V/3
+/// and a merge the sum, so the change is round-off (measured: below 1e-13). The
+/// vortices must stay vortices: the largest speed stays within the decay e^{-8 pi^2 t
+/// / Re} of the exact solution to 10% (a pass that broke the fields would show).
+#[test]
+fn fluid_volume_through_a_long_run_across_zones() {
+    let steps = 250;
+    let case = parse_case(&vortices_through_a_zone(steps), "vortices.toml").unwrap();
+    let mut sim = Simulation::new(case);
+    let fluid = |p: &isph::particles::Particles| -> f64 {
+        (0..p.len())
+            .filter(|&i| p.kind[i] == Kind::Fluid)
+            .map(|i| p.vol[i])
+            .sum()
+    };
+    let v0 = fluid(&sim.particles);
+    let (mut splits, mut merges) = (0, 0);
+    for _ in 0..steps {
+        let st = sim.advance().unwrap();
+        splits += st.refine.splits;
+        merges += st.refine.merges;
+    }
+    let p = &sim.particles;
+    let change = (fluid(p) / v0 - 1.0).abs();
+    assert!(change < 2e-3, "fluid volume changed by {change:e}");
+    assert!(
+        splits > 100 && merges > 100,
+        "{splits} splits, {merges} merges"
+    );
+    let t = sim.t;
+    let umax = (0..p.len())
+        .filter(|&i| p.kind[i] == Kind::Fluid)
+        .map(|i| p.u[i].hypot(p.v[i]))
+        .fold(0.0, f64::max);
+    let exact = (-8.0 * std::f64::consts::PI.powi(2) * t / 100.0).exp();
+    assert!(
+        (umax / exact - 1.0).abs() < 0.1,
+        "t {t}: max speed {umax} against {exact}; volume change {change:e}"
+    );
+    eprintln!("t {t}: volume change {change:e}, {splits} splits, {merges} merges, max speed {umax} (exact {exact})");
+}

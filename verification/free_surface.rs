@@ -171,6 +171,7 @@ fn shift_params() -> ShiftParams {
         u_ref: 1.0,
         dt: 0.1 * DX,
         ghost_dx: DX,
+        ghost_h: H,
         ghost_layers: 3,
     }
 }

@@ -253,3 +253,116 @@ fn consistent_laplacian_equals_schwaiger_on_a_regular_lattice() {
         }
     }
 }
+
+/// Two particle sizes side by side, as at a zone edge (issue 10, item 4; paper section
+/// 2.8): the unit square, its left half a lattice of spacing 1/30 and h = 1.3 dx, its
+/// right half of spacing dx / sqrt 3 and h / sqrt 3 (eq. 30), every position moved by
+/// up to 10% of its spacing. With the pair smoothing length of `kernel::pair_h`:
+/// - the lists are mutual and the operators symmetric: j lists i with the opposite
+///   offset and the same F (bit for bit, W_ij = W_ji and grad_i W_ij = -grad_j W_ji);
+/// - the corrected gradient (eq. 3) and Schwaiger's Laplacian with its corrected
+///   first-order term (eq. 5) are exact on linear fields on every row a support from
+///   the outer edges, the rows across the size change included;
+/// - the consistent Laplacian (Fatehi & Manzari) is exact on all quadratics there.
+///
+/// Exact means round-off (ROUND_OFF = 1e-9, the bound of the uniform-lattice rows; the
+/// sums are O(1) with 30-60 terms). An h taken from one end of the pair only breaks the
+/// first check, and a correction that mixes the sizes breaks the others.
+#[test]
+fn two_size_particles_across_a_zone_edge() {
+    use isph::kernel;
+    use isph::neighbours;
+    use isph::operators::{self, Geometry, Laplacian};
+    use isph::particles::{Kind, Particles, Periodicity};
+    let dx0 = 1.0 / 30.0;
+    let h0 = verify::H_OVER_DX * dx0;
+    let mut rng = verify::Rng::new(30);
+    let mut p = Particles::default();
+    // (x0, columns, rows, level): 15 x 30 coarse cells, 26 x 52 fine.
+    for (x0, cols, rows, level) in [(0.0, 15, 30, 0), (0.5, 26, 52, 1)] {
+        let (sx, sy) = (0.5 / cols as f64, 1.0 / rows as f64);
+        let h = h0 / 3f64.sqrt().powi(level);
+        for a in 0..cols {
+            for b in 0..rows {
+                let jx = 0.2 * (rng.uniform() - 0.5);
+                let jy = 0.2 * (rng.uniform() - 0.5);
+                let (x, y) = (x0 + (a as f64 + 0.5 + jx) * sx, (b as f64 + 0.5 + jy) * sy);
+                p.push(Kind::Fluid, x, y, sx * sy, h);
+            }
+        }
+    }
+    let period = Periodicity::none();
+    let lists = neighbours::sorted_lists(&mut p, &period);
+    // Mutual lists, opposite offsets, one F.
+    for i in 0..p.len() {
+        for q in lists.of(i) {
+            let back = lists.of(q.j as usize).iter().find(|b| b.j as usize == i);
+            let b = back.unwrap_or_else(|| panic!("{} lists {i}, not back", q.j));
+            assert!(
+                b.dx == -q.dx && b.dy == -q.dy && b.f == q.f,
+                "pair {i} {}",
+                q.j
+            );
+        }
+    }
+    let margin = kernel::SUPPORT * h0;
+    let interior: Vec<usize> = (0..p.len())
+        .filter(|&i| {
+            let (x, y) = (p.x[i], p.y[i]);
+            x > margin && x < 1.0 - margin && y > margin && y < 1.0 - margin
+        })
+        .collect();
+    // Rows whose support holds both sizes: at least one column of each side.
+    let mixed = interior
+        .iter()
+        .filter(|&&i| {
+            let hi = p.h[i];
+            lists.of(i).iter().any(|q| p.h[q.j as usize] != hi)
+        })
+        .count();
+    assert!(mixed > 100, "{mixed} rows see both sizes");
+    let mut fm = Geometry {
+        laplacian: Laplacian::FatehiManzari,
+        ..Geometry::default()
+    };
+    operators::correction_matrices(&p.vol, &lists, &mut fm);
+    let mut schwaiger = Geometry::default();
+    operators::correction_matrices(&p.vol, &lists, &mut schwaiger);
+    let n = p.len();
+    let lin: Vec<f64> = (0..n).map(|i| 3.0 + 2.0 * p.x[i] - 5.0 * p.y[i]).collect();
+    let (mut gx, mut gy, mut l) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    operators::gradient(&lin, &p.vol, &lists, &schwaiger, &mut gx, &mut gy);
+    operators::laplacian(&lin, &p.vol, &lists, &schwaiger, &mut l);
+    for &i in &interior {
+        assert!(
+            (gx[i] - 2.0).abs() < ROUND_OFF && (gy[i] + 5.0).abs() < ROUND_OFF,
+            "gradient at {i}: ({}, {})",
+            gx[i],
+            gy[i]
+        );
+        assert!(
+            l[i].abs() < ROUND_OFF,
+            "Schwaiger, linear, at {i}: {}",
+            l[i]
+        );
+    }
+    type Monomial = (fn(f64, f64) -> f64, f64);
+    let monomials: [Monomial; 4] = [
+        (|x, _| x, 0.0),
+        (|x, _| x * x, 2.0),
+        (|x, y| x * y, 0.0),
+        (|_, y| y * y, 2.0),
+    ];
+    assert!(interior.iter().all(|&i| fm.lap_consistent[i]));
+    for (k, (f, lap)) in monomials.iter().enumerate() {
+        let v: Vec<f64> = (0..n).map(|i| f(p.x[i], p.y[i])).collect();
+        operators::laplacian(&v, &p.vol, &lists, &fm, &mut l);
+        for &i in &interior {
+            assert!(
+                (l[i] - lap).abs() < ROUND_OFF,
+                "consistent, monomial {k}, at {i}: {} against {lap}",
+                l[i]
+            );
+        }
+    }
+}

@@ -837,7 +837,12 @@ impl Checker<'_, '_> {
                     pair(case.zones[k].x),
                     format!(
                         "must lie inside the domain {} x {}, and at least {need:?} (4 h of \
-                         level 0) from its {name} side, which is `{}` {snapped}",
+                         level 0) from its {name} side, which is `{}` {snapped}: wall, \
+                         inlet and outlet particles are laid at level 0, and through a \
+                         periodic side a zone's particles would meet the level-0 particles \
+                         of the opposite side; a zone that reached them would give \
+                         particles neighbours two levels apart (zones at these sides are \
+                         not supported yet)",
                         pair(d.x),
                         pair(d.y),
                         side_name(side)

@@ -49,8 +49,9 @@ pub fn distance_to_wall(
     Some(WallFrame::nearest(p, std::slice::from_ref(&best?))?.d_fluid())
 }
 
-/// Count the fluid particles closer to a wall than `threshold` (the run uses dx/4) and
-/// find the smallest distance, over the fluid particles `candidate` admits.
+/// Count the fluid particles i closer to a wall than `threshold(i)` (the run uses a
+/// quarter of the particle's own spacing, `setup::Params::spacing`) and find the
+/// smallest distance, over the fluid particles `candidate` admits.
 ///
 /// The step admits those with a wall particle in their neighbour list at x*: the cell
 /// search costs as much as a neighbour pass, and the others cannot be near a wall. In
@@ -62,16 +63,16 @@ pub fn wall_proximity(
     p: &Particles,
     grid: &CellGrid,
     period: &Periodicity,
-    threshold: f64,
+    threshold: impl Fn(usize) -> f64 + Sync,
     candidate: impl Fn(usize) -> bool + Sync,
 ) -> WallProximity {
     // A count and a minimum: any reduction order gives the serial loop's result.
     (0..p.len())
         .into_par_iter()
         .filter(|&i| p.kind[i] == Kind::Fluid && candidate(i))
-        .filter_map(|i| distance_to_wall(p, grid, period, i))
-        .map(|d| WallProximity {
-            near: (d < threshold) as usize,
+        .filter_map(|i| Some((i, distance_to_wall(p, grid, period, i)?)))
+        .map(|(i, d)| WallProximity {
+            near: (d < threshold(i)) as usize,
             min_distance: d,
         })
         .reduce(
@@ -129,7 +130,7 @@ t_end = 0.1
         let sim = tank();
         let p = &sim.particles;
         let g = grid(p, &sim.period);
-        let w = wall_proximity(p, &g, &sim.period, 0.025, |_| true);
+        let w = wall_proximity(p, &g, &sim.period, |_| 0.025, |_| true);
         assert_eq!(w.near, 0);
         assert!((w.min_distance - 0.05).abs() < 1e-12, "{}", w.min_distance);
         // A particle in the bottom row is 0.05 above the bed's line y = 0.
@@ -155,14 +156,20 @@ t_end = 0.1
             sim.advance().unwrap();
             let p = &sim.particles;
             let g = grid(p, &sim.period);
-            let all = wall_proximity(p, &g, &sim.period, 0.025, |_| true);
+            let all = wall_proximity(p, &g, &sim.period, |_| 0.025, |_| true);
             let lists = &sim.lists;
-            let admitted = wall_proximity(p, &g, &sim.period, 0.025, |i| {
-                lists
-                    .of(i)
-                    .iter()
-                    .any(|q| p.kind[q.j as usize] == Kind::Wall)
-            });
+            let admitted = wall_proximity(
+                p,
+                &g,
+                &sim.period,
+                |_| 0.025,
+                |i| {
+                    lists
+                        .of(i)
+                        .iter()
+                        .any(|q| p.kind[q.j as usize] == Kind::Wall)
+                },
+            );
             assert!(all.min_distance.is_finite());
             assert_eq!(admitted, all, "step {}", sim.step);
         }
@@ -185,7 +192,7 @@ t_end = 0.1
         p.x[c] = 0.5;
         p.y[c] = 1.4;
         let g = grid(p, &sim.period);
-        let w = wall_proximity(p, &g, &sim.period, 0.025, |_| true);
+        let w = wall_proximity(p, &g, &sim.period, |_| 0.025, |_| true);
         assert_eq!(w.near, 2);
         assert!((w.min_distance + 0.01).abs() < 1e-12, "{}", w.min_distance);
         assert!((distance_to_wall(p, &g, &sim.period, a).unwrap() - 0.02).abs() < 1e-12);

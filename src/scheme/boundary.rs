@@ -113,7 +113,9 @@ impl WallFrame {
 /// 1.5 for fluid laid one spacing from the wall; here the first fluid layer is half a
 /// spacing from it, where the dummies reach beta = 2 ... 2(layers) + 2, and a cap of 1.5
 /// lets the wall slip (measured: 2% slip in Poiseuille flow). Instead d_i is floored at
-/// `d_min` (a quarter spacing), which bounds beta for a particle that nears the wall.
+/// `d_min` (a quarter of the fluid particle's own spacing, `setup::Params::spacing`:
+/// in a refinement zone the first layer is half of that spacing from the wall), which
+/// bounds beta for a particle that nears the wall.
 #[inline]
 pub fn no_slip_beta(
     p: &Particles,

@@ -246,8 +246,8 @@ impl Backend for CpuBackend {
                 .iter()
                 .any(|q| p.kind[q.j as usize] == Kind::Wall)
         };
-        let near =
-            wall_distance::wall_proximity(p, s.grid, ctx.period, 0.25 * ctx.params.dx, wall_near);
+        let threshold = |i: usize| 0.25 * ctx.params.spacing(p.h[i]);
+        let near = wall_distance::wall_proximity(p, s.grid, ctx.period, threshold, wall_near);
         StepTotals {
             near_wall: near.near,
             min_wall_distance: near.min_distance,
@@ -353,13 +353,14 @@ fn check_finite(p: &Particles, stage: &'static str, f: &[f64]) -> Result<(), Ste
 fn check_inside(p: &Particles, ctx: &StepContext<'_>) -> Result<(), StepError> {
     let d = &ctx.case.domain;
     let period = ctx.period;
-    // Slack of one spacing: a particle may touch the wall line between steps.
-    let e = ctx.params.dx;
     let (px, py) = (!period.periodic_x, !period.periodic_y);
     for i in 0..p.len() {
         if p.kind[i] != Kind::Fluid {
             continue;
         }
+        // Slack of one spacing, the particle's own (refinement zones): a particle may
+        // touch the wall line between steps.
+        let e = ctx.params.spacing(p.h[i]);
         let side = [
             (px && p.x[i] < d.x[0] - e, "left", d.left),
             (px && p.x[i] > d.x[1] + e, "right", d.right),
@@ -398,6 +399,7 @@ fn shift(s: &mut State<'_>, ctx: &StepContext<'_>, w: &mut Workspace) {
         u_ref: pr.u_ref,
         dt: ctx.dt,
         ghost_dx: pr.dx,
+        ghost_h: pr.h,
         ghost_layers: pr.dummy_layers,
     };
     let p = &mut *s.particles;

@@ -427,9 +427,10 @@ impl Simulation {
     fn remove_through_open_sides(&mut self) -> usize {
         use crate::config::Side;
         let d = &self.case.domain;
-        let (e, per, p) = (self.params.dx, &self.period, &self.particles);
+        let (pr, per, p) = (&self.params, &self.period, &self.particles);
         let gone = |i: usize| {
             let (x, y) = (p.x[i], p.y[i]);
+            let e = pr.spacing(p.h[i]);
             p.kind[i] == Kind::Fluid
                 && ((!per.periodic_x
                     && ((d.left == Side::Open && x < d.x[0] - e)

@@ -59,6 +59,7 @@ pub fn predictor(
         let k = dt * pr.nu * operators::laplacian_scale(geo, i);
         let mut diag = 1.0;
         let frame = boundary::WallFrame::nearest(pp, lists.of(i));
+        let floor = 0.25 * pr.spacing(pp.h[i]);
         for q in lists.of(i) {
             let j = q.j as usize;
             let c = operators::laplacian_coeff(geo, i, q, &pp.vol);
@@ -69,9 +70,7 @@ pub fn predictor(
                 }
                 // No-slip walls and bodies: Morris extrapolation (wall at rest).
                 Kind::Wall | Kind::WallDummy => {
-                    diag += k
-                        * c
-                        * boundary::no_slip_beta(pp, frame.as_ref(), j, q.dx, q.dy, 0.25 * pr.dx)
+                    diag += k * c * boundary::no_slip_beta(pp, frame.as_ref(), j, q.dx, q.dy, floor)
                 }
                 // Inlet and outlet particles: known velocity, moved to the right-hand side.
                 Kind::InletBoundary | Kind::InletDummy | Kind::Outlet => diag += k * c,

@@ -14,9 +14,12 @@ pub struct ShiftParams {
     /// U_inf of eq. (34).
     pub u_ref: f64,
     pub dt: f64,
-    /// Ghost spacing (the initial particle spacing) and number of ghost layers
-    /// (= number of wall dummy layers, section 2.9).
+    /// Ghost spacing of level 0 (the initial particle spacing) with its smoothing length,
+    /// and the number of ghost layers (= number of wall dummy layers, section 2.9). A
+    /// surface particle's ghosts are laid at its own initial spacing,
+    /// ghost_dx h_i / ghost_h (refinement zones, `setup::Params::spacing`).
     pub ghost_dx: f64,
+    pub ghost_h: f64,
     pub ghost_layers: usize,
 }
 
@@ -122,8 +125,9 @@ pub fn ghosts_into(
                 continue;
             }
             let radius = (p.vol[i] / std::f64::consts::PI).sqrt();
+            let spacing = sp.ghost_dx * (p.h[i] / sp.ghost_h);
             for k in 1..=sp.ghost_layers {
-                let d = k as f64 * sp.ghost_dx;
+                let d = k as f64 * spacing;
                 let (x, y) = (p.x[i] + d * nx, p.y[i] + d * ny);
                 if real.occupied(p, i, x, y, radius) {
                     break;
@@ -309,6 +313,7 @@ mod tests {
             u_ref: 1.0,
             dt: 0.01,
             ghost_dx: dx,
+            ghost_h: 1.3 * dx,
             ghost_layers: 0,
         };
         let empty = CellGrid::default();
