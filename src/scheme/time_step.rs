@@ -52,7 +52,8 @@ impl Criterion {
 /// the largest |dr_i| reached 0.4 of i's nearest spacing at 0.41 dx and 3 a step later,
 /// and the run blew up at t = 0.17 for every cfl >= 0.19 (`verification/solver.rs`).
 /// Pair distances are taken at the current positions (a fresh cell search), so the
-/// limit depends only on the state between steps.
+/// limit depends only on the state between steps; the pairs are those within the pair
+/// support 2 h_ij, the shift's own (on uniform particles, the cell grid's support).
 /// `grid` is scratch storage for that search (rebuilt here, so no allocation once warm).
 pub fn shifting_limit(
     p: &Particles,
@@ -85,7 +86,10 @@ pub fn shifting_limit(
                 }
                 let (dx, dy) = period.min_image(p.x[j] - p.x[i], p.y[j] - p.y[i]);
                 let r2 = dx * dx + dy * dy;
-                if r2 >= s2 || r2 == 0.0 {
+                // The pairs of the shift: within the pair support (`kernel::pair_h`; with
+                // refinement zones smaller than the cell grid's largest support).
+                let s = crate::kernel::SUPPORT * crate::kernel::pair_h(p.h[i], p.h[j]);
+                if r2 >= s2 || r2 >= s * s || r2 == 0.0 {
                     return;
                 }
                 let r = r2.sqrt();
@@ -121,6 +125,30 @@ mod tests {
             ..Shifting::default()
         };
         let dt = shifting_limit(&p, &period, &sh, 1.0, &mut CellGrid::default());
+        assert!((dt - r / (2.0 * 0.05)).abs() < 1e-12 * dt, "dt {dt}");
+    }
+
+    /// Particles of two sizes (refinement zones, h and 3 h): a coarse particle beyond
+    /// the pair support 2 (h + 3 h) / 2 = 4 h of the fine pair, but inside the cell
+    /// grid's largest support 6 h, is not one of the fine particles' shift neighbours
+    /// and leaves their limit r / (2 C U) as it was; it has no pair of its own (no
+    /// limit). Counting it, as the search over the largest support did, shrank the
+    /// fine particles' limit (dt fell by half in 40 steps of a zoned cylinder run).
+    #[test]
+    fn the_limit_counts_only_pairs_within_their_pair_support() {
+        let mut p = Particles::default();
+        let (r, h) = (0.01, 0.013);
+        p.push(Kind::Fluid, 0.0, 0.0, 1e-4, h);
+        p.push(Kind::Fluid, r, 0.0, 1e-4, h);
+        // 4.6 h from both fine particles: outside 4 h, inside 6 h.
+        p.push(Kind::Fluid, 0.5 * r, 0.06, 9e-4, 3.0 * h);
+        let period = Periodicity::none();
+        let sh = Shifting {
+            coefficient: 0.05,
+            ..Shifting::default()
+        };
+        let dt = shifting_limit(&p, &period, &sh, 1.0, &mut CellGrid::default());
+        // As the lone pair: round-off of a few operations.
         assert!((dt - r / (2.0 * 0.05)).abs() < 1e-12 * dt, "dt {dt}");
     }
 
