@@ -482,7 +482,7 @@ pub fn report(
     for r in results {
         s.push_str(&format!(
             "| {} | {} | {} | x in [{}, {}], y in [{}, {}] (periodic in y) | {:.1}% | {} | {} | {:.1} | {} | {:.0} s | {} | {} |\n",
-            r.re, r.dx, r.cfl, r.domain_x[0], r.domain_x[1], r.domain_y[0], r.domain_y[1], 100.0 * r.blockage, r.particles, r.steps, r.t_end,
+            r.re, dx_cell(r), r.cfl, r.domain_x[0], r.domain_x[1], r.domain_y[0], r.domain_y[1], 100.0 * r.blockage, r.particles, r.steps, r.t_end,
             if r.steady { "yes" } else { "no (t_end reached)" }, r.wall_seconds,
             r.flux_ratio.map(|f| format!("{:.4}, {:.4}", f[0], f[1])).unwrap_or("n/a".into()),
             fmt_opt(r.wall_gap_dx, 3)
@@ -646,6 +646,14 @@ pub fn report(
 
 /// How the numbers move with resolution and domain: this study and the earlier ones
 /// given with `--compare`, one row per run.
+/// The dx/D cell of a run's row: dx, and with zones the finest spacing beside it.
+fn dx_cell(r: &Result) -> String {
+    match r.finest_dx {
+        Some(f) => format!("{} (zones, finest {f:.4})", r.dx),
+        None => r.dx.to_string(),
+    }
+}
+
 fn resolution_table(results: &[Result], others: &[(String, Vec<Result>)]) -> String {
     let mut s = String::from(
         "\n## Resolution and domain\n\n| study | Re | dx/D | CFL | x range | blockage | particles | Cd | Cd pressure | Cd viscous | L/D | separation (deg) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
@@ -657,10 +665,7 @@ fn resolution_table(results: &[Result], others: &[(String, Vec<Result>)]) -> Str
             s.push_str(&format!(
                 "| {name} | {} | {} | {} | [{}, {}] | {:.1}% | {} | {:.3} | {:.3} | {:.3} | {} | {} |\n",
                 r.re,
-                match r.finest_dx {
-                    Some(f) => format!("{} (zones, finest {f:.4})", r.dx),
-                    None => r.dx.to_string(),
-                },
+                dx_cell(r),
                 r.cfl,
                 r.domain_x[0],
                 r.domain_x[1],
@@ -1053,6 +1058,32 @@ mod tests {
         );
         assert!(!md.contains("Cd vs FV, unbounded"), "{md}");
         assert!(!md.contains("## Resolution and domain"), "{md}");
+    }
+
+    /// `--zones FILE` takes the `[[zone]]` tables of a case file (the zoned Re = 40 case:
+    /// three levels, the finest 0.1 / sqrt 27 = 0.0192 around the cylinder), and the
+    /// case is valid at dx 0.1 and 0.2 (the zones' margins grow with dx); a file without
+    /// zones is an error that names it.
+    #[test]
+    fn zones_come_from_the_zoned_case_file() {
+        let path =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("validation/cylinder-re40-zones.toml");
+        let zones = read_zones(&path).unwrap();
+        assert_eq!(zones.iter().map(|z| z.level).collect::<Vec<_>>(), [1, 2, 3]);
+        for dx in [0.1, 0.2] {
+            let mut case = parse_case(RE40, "re40.toml").unwrap();
+            case.resolution.dx = dx;
+            case.zones = zones.clone();
+            let case = parse_case(&resolved_toml(&case), "zoned.toml").unwrap();
+            let finest = case.resolution.dx / crate::zones::RATIO.powi(3);
+            assert!(dx != 0.1 || (finest - 0.019245).abs() < 1e-6, "{finest}");
+        }
+        let plain = Path::new(env!("CARGO_MANIFEST_DIR")).join("validation/cylinder-re40.toml");
+        let e = read_zones(&plain).unwrap_err();
+        assert!(
+            e.contains("no [[zone]] table") && e.contains("cylinder-re40.toml"),
+            "{e}"
+        );
     }
 
     /// The built-in reference parses with both solutions, at the values the reports cite.
