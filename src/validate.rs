@@ -46,6 +46,28 @@ pub struct Options {
     /// The Laplacian of the runs (`[operators] laplacian`; the case files' default is
     /// Schwaiger's).
     pub laplacian: Laplacian,
+    /// Refinement zones of the runs (`[[zone]]`, paper section 2.8; [`read_zones`]), in
+    /// diameters about the cylinder at the origin; empty: uniform particles of `dx`.
+    pub zones: Vec<crate::config::schema::Zone>,
+}
+
+/// The `[[zone]]` tables of a TOML file (a case file such as
+/// validation/cylinder-re40-zones.toml: its other tables are not read), for
+/// `isph validate cylinder-steady --zones FILE`. They are checked against each run's
+/// case when it starts ([`run_one`]), since their margins depend on dx.
+pub fn read_zones(path: &Path) -> std::result::Result<Vec<crate::config::schema::Zone>, String> {
+    #[derive(serde::Deserialize)]
+    struct ZoneFile {
+        #[serde(default, rename = "zone")]
+        zones: Vec<crate::config::schema::Zone>,
+    }
+    let name = path.display();
+    let text = std::fs::read_to_string(path).map_err(|e| format!("`--zones` {name}: {e}"))?;
+    let f: ZoneFile = toml::from_str(&text).map_err(|e| format!("`--zones` {name}: {e}"))?;
+    if f.zones.is_empty() {
+        return Err(format!("`--zones` {name}: has no [[zone]] table"));
+    }
+    Ok(f.zones)
 }
 
 fn is_schwaiger(l: &Laplacian) -> bool {
@@ -112,6 +134,10 @@ pub struct Result {
     /// step: [singular 3x3 system, free surface] (absent for Schwaiger runs).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub laplacian_fallbacks: Option<[usize; 2]>,
+    /// With refinement zones (`--zones`): the finest spacing, dx / sqrt 3^level of the
+    /// deepest zone (eq. 30), around the cylinder. Absent for uniform particles.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub finest_dx: Option<f64>,
     /// The code and case that made this run ([`Provenance`]); `None` in results written
     /// before it was recorded. The report prints this record, not the current binary's, so
     /// that `--report-only` redraws the same report.
@@ -143,6 +169,13 @@ pub fn run_one(mut case: Case, opts: &Options) -> std::result::Result<Result, St
         for f in &mut case.fluid {
             f.x = x;
         }
+    }
+    if !opts.zones.is_empty() {
+        // Read back through the case-file checks: the zones' margins depend on dx and
+        // on the domain set above.
+        case.zones = opts.zones.clone();
+        case = parse_case(&resolved_toml(&case), "cylinder case with --zones")
+            .map_err(|e| e.to_string())?;
     }
     let re = case.physics.re;
     let d = case.domain.clone();
@@ -220,6 +253,13 @@ pub fn run_one(mut case: Case, opts: &Options) -> std::result::Result<Result, St
         domain_y: d.y,
         blockage: diameter / (d.y[1] - d.y[0]),
         particles: p.len(),
+        finest_dx: sim
+            .zones
+            .rects
+            .iter()
+            .map(|r| r.level)
+            .max()
+            .map(|k| sim.params.dx / crate::zones::RATIO.powi(k as i32)),
         steps: sim.step,
         t_end: sim.t,
         steady,
@@ -442,7 +482,7 @@ pub fn report(
     for r in results {
         s.push_str(&format!(
             "| {} | {} | {} | x in [{}, {}], y in [{}, {}] (periodic in y) | {:.1}% | {} | {} | {:.1} | {} | {:.0} s | {} | {} |\n",
-            r.re, r.dx, r.cfl, r.domain_x[0], r.domain_x[1], r.domain_y[0], r.domain_y[1], 100.0 * r.blockage, r.particles, r.steps, r.t_end,
+            r.re, dx_cell(r), r.cfl, r.domain_x[0], r.domain_x[1], r.domain_y[0], r.domain_y[1], 100.0 * r.blockage, r.particles, r.steps, r.t_end,
             if r.steady { "yes" } else { "no (t_end reached)" }, r.wall_seconds,
             r.flux_ratio.map(|f| format!("{:.4}, {:.4}", f[0], f[1])).unwrap_or("n/a".into()),
             fmt_opt(r.wall_gap_dx, 3)
@@ -606,6 +646,14 @@ pub fn report(
 
 /// How the numbers move with resolution and domain: this study and the earlier ones
 /// given with `--compare`, one row per run.
+/// The dx/D cell of a run's row: dx, and with zones the finest spacing beside it.
+fn dx_cell(r: &Result) -> String {
+    match r.finest_dx {
+        Some(f) => format!("{} (zones, finest {f:.4})", r.dx),
+        None => r.dx.to_string(),
+    }
+}
+
 fn resolution_table(results: &[Result], others: &[(String, Vec<Result>)]) -> String {
     let mut s = String::from(
         "\n## Resolution and domain\n\n| study | Re | dx/D | CFL | x range | blockage | particles | Cd | Cd pressure | Cd viscous | L/D | separation (deg) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
@@ -617,7 +665,7 @@ fn resolution_table(results: &[Result], others: &[(String, Vec<Result>)]) -> Str
             s.push_str(&format!(
                 "| {name} | {} | {} | {} | [{}, {}] | {:.1}% | {} | {:.3} | {:.3} | {:.3} | {} | {} |\n",
                 r.re,
-                r.dx,
+                dx_cell(r),
                 r.cfl,
                 r.domain_x[0],
                 r.domain_x[1],
@@ -927,6 +975,7 @@ mod tests {
             wall_gap_dx: None,
             laplacian: Laplacian::Schwaiger,
             laplacian_fallbacks: None,
+            finest_dx: None,
             provenance: None,
         }
     }
@@ -1009,6 +1058,32 @@ mod tests {
         );
         assert!(!md.contains("Cd vs FV, unbounded"), "{md}");
         assert!(!md.contains("## Resolution and domain"), "{md}");
+    }
+
+    /// `--zones FILE` takes the `[[zone]]` tables of a case file (the zoned Re = 40 case:
+    /// three levels, the finest 0.1 / sqrt 27 = 0.0192 around the cylinder), and the
+    /// case is valid at dx 0.1 and 0.2 (the zones' margins grow with dx); a file without
+    /// zones is an error that names it.
+    #[test]
+    fn zones_come_from_the_zoned_case_file() {
+        let path =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("validation/cylinder-re40-zones.toml");
+        let zones = read_zones(&path).unwrap();
+        assert_eq!(zones.iter().map(|z| z.level).collect::<Vec<_>>(), [1, 2, 3]);
+        for dx in [0.1, 0.2] {
+            let mut case = parse_case(RE40, "re40.toml").unwrap();
+            case.resolution.dx = dx;
+            case.zones = zones.clone();
+            let case = parse_case(&resolved_toml(&case), "zoned.toml").unwrap();
+            let finest = case.resolution.dx / crate::zones::RATIO.powi(3);
+            assert!(dx != 0.1 || (finest - 0.019245).abs() < 1e-6, "{finest}");
+        }
+        let plain = Path::new(env!("CARGO_MANIFEST_DIR")).join("validation/cylinder-re40.toml");
+        let e = read_zones(&plain).unwrap_err();
+        assert!(
+            e.contains("no [[zone]] table") && e.contains("cylinder-re40.toml"),
+            "{e}"
+        );
     }
 
     /// The built-in reference parses with both solutions, at the values the reports cite.
