@@ -132,13 +132,12 @@ pub fn cpu_seconds() -> Option<f64> {
 
 /// Time `steps` steps of the tank of `size` on `backend`, after [`WARM_UP_STEPS`].
 pub fn measure(size: &Size, backend: BackendChoice, steps: usize) -> Result<Measurement, String> {
-    let info: BackendInfo = select(backend).map_err(|e| e.to_string())?.info;
-    if info.name != "cpu" {
-        return Err(format!(
-            "backend `{info}` cannot run the step yet (issue 12)"
-        ));
-    }
-    let mut sim = Simulation::new(tank_case(size));
+    let sel = select(backend).map_err(|e| e.to_string())?;
+    let case = tank_case(size);
+    let stepper = sel.backend(&case).map_err(|e| e.to_string())?;
+    let mut sim = Simulation::new(case);
+    sim.set_backend(stepper);
+    let info: BackendInfo = sim.backend_info();
     let n = sim.particles.len();
     for _ in 0..WARM_UP_STEPS {
         sim.advance().map_err(|e| format!("warm-up step: {e}"))?;

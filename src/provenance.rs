@@ -27,6 +27,10 @@ pub struct Provenance {
     /// The GPU adapter of the GPU backend (name, device type, driver); absent for the CPU.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub adapter: Option<String>,
+    /// What ran on the device, stage by stage (the GPU backend); every other stage ran
+    /// on the host. Absent for the CPU.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub device_stages: Vec<String>,
     /// Threads of the rayon pool the run used.
     pub threads: usize,
 }
@@ -59,6 +63,7 @@ impl Provenance {
             case_sha256: sha256_hex(resolved_case),
             backend: backend.name.to_string(),
             adapter: backend.adapter.clone(),
+            device_stages: backend.device_stages.clone(),
             threads: rayon::current_num_threads(),
         }
     }
@@ -143,14 +148,17 @@ mod tests {
         let gpu = BackendInfo {
             name: "gpu",
             adapter: Some("llvmpipe (Cpu, software, f64)".into()),
+            device_stages: vec!["predictor: the solves".into()],
         };
         let q = Provenance::of_this_build("abc", &gpu);
+        assert!(!serde_json::to_string(&p).unwrap().contains("device_stages"));
         let back: Provenance = serde_json::from_str(&serde_json::to_string(&q).unwrap()).unwrap();
         assert_eq!(back, q);
         assert_eq!(
             back.adapter.as_deref(),
             Some("llvmpipe (Cpu, software, f64)")
         );
+        assert_eq!(back.device_stages, ["predictor: the solves"]);
         assert_eq!(p.threads, rayon::current_num_threads());
         let md = markdown_section([("a".to_string(), Some(&p)), ("b".to_string(), None)]);
         assert!(

@@ -27,6 +27,7 @@
 use super::krylov::{DeviceCsr, DevicePreconditioner, Krylov};
 use super::{Gpu, GpuError, Kernel};
 use crate::linalg::{Amg, ExportedCsr};
+use std::sync::Arc;
 
 /// The compiled cycle kernels (beside [`Krylov`]'s).
 pub struct AmgKernels {
@@ -63,8 +64,8 @@ struct Level {
 }
 
 /// An AMG hierarchy on the device, applied as one cycle from zero.
-pub struct DeviceAmg<'k> {
-    kernels: &'k AmgKernels,
+pub struct DeviceAmg {
+    kernels: Arc<AmgKernels>,
     levels: Vec<Level>,
     /// The coarsest level's inverse (dense, as CSR).
     coarse: DeviceCsr,
@@ -77,9 +78,9 @@ fn upload(gpu: &Gpu, m: &ExportedCsr) -> DeviceCsr {
     DeviceCsr::from_parts(gpu, m.nrows, &m.row_ptr, &m.col_idx, &m.values)
 }
 
-impl<'k> DeviceAmg<'k> {
+impl DeviceAmg {
     /// Upload the hierarchy of `amg` (built on the host).
-    pub fn new(gpu: &Gpu, kernels: &'k AmgKernels, amg: &Amg) -> Result<DeviceAmg<'k>, GpuError> {
+    pub fn new(gpu: &Gpu, kernels: &Arc<AmgKernels>, amg: &Amg) -> Result<DeviceAmg, GpuError> {
         let ex = amg.export();
         if ex.opts.pre_sweeps != 0 {
             return Err(GpuError::Unsupported("AMG pre-smoothing sweeps".into()));
@@ -112,7 +113,7 @@ impl<'k> DeviceAmg<'k> {
             });
         }
         Ok(DeviceAmg {
-            kernels,
+            kernels: Arc::clone(kernels),
             levels,
             coarse,
             scale: gpu.upload_f64("coarse scale", &[ex.opts.coarse_correction_scale]),
@@ -148,7 +149,7 @@ impl<'k> DeviceAmg<'k> {
                 k.axpy(gpu, 1.0, &lev.ec, &lev.xc, lev.r.n)?;
             }
         }
-        let ker = self.kernels;
+        let ker = &*self.kernels;
         let p = &lev.p;
         gpu.run(
             &ker.prolong,
@@ -168,7 +169,7 @@ impl<'k> DeviceAmg<'k> {
     }
 }
 
-impl DevicePreconditioner for DeviceAmg<'_> {
+impl DevicePreconditioner for DeviceAmg {
     fn apply(
         &self,
         gpu: &Gpu,

@@ -1,22 +1,41 @@
-//! A hybrid backend, for testing the device stages inside the time step: the
-//! `neighbours` stage on the GPU, every other stage through the [`CpuBackend`].
+//! The GPU backend of `isph run --backend gpu`: the stages ported to the device run
+//! there, every other stage runs through the [`CpuBackend`] on the host store, and
+//! [`GpuBackend::device_stages`] says which is which (the run log and `summary.json`
+//! carry that list: a host stage is never called a GPU stage).
 //!
-//! `neighbours` here: the host sets the cell grid's geometry (and keeps its own grid,
-//! which the outlet interpolation and the statistics read), the device bins the
-//! positions ([`Binning`]), builds the CSR lists from its grid ([`Lists`]) and the
-//! correction matrices ([`Operators::correction_matrices`], eqs. 3-5), and both come
-//! back to the host's [`State`] for the CPU stages. So each step moves x, y, h, V up
-//! and the lists and geometry down: a test of the stages in the loop, not a fast path.
-//! [`super::STAGES`] says which stage runs where; `--backend gpu` still refuses (the
-//! CLI is not wired to this backend).
+//! On the device now:
+//! * `neighbours`: the host sets the cell grid's geometry (and keeps its own grid,
+//!   which the outlet interpolation and the statistics read), the device bins the
+//!   positions ([`Binning`]), builds the CSR lists from its grid ([`Lists`]) and the
+//!   correction matrices ([`Operators::correction_matrices`], eqs. 3-5); both come back
+//!   to the host's [`State`] for the host stages. Schwaiger's Laplacian only: with the
+//!   Fatehi-Manzari consistent rows (not on the device) the stage runs on the host.
+//! * the sparse solves of `predictor` (eq. 10, u and v) and `pressure_increment`
+//!   (eq. 11, its contact passes and closure included): BiCGStab with device
+//!   reductions and the device form of the host's preconditioner
+//!   ([`DeviceSolver`]: the AMG hierarchy with a device W-cycle; Jacobi for the
+//!   viscous system). The matrices, right-hand sides and the kept-preconditioner
+//!   policy are the host's, so both backends share one code path around the solves.
 //!
-//! Schwaiger's Laplacian only: [`GpuBackend::new`] refuses the consistent Laplacian,
-//! whose rows are not on the device. A device failure during a step (a lost device) is
-//! not recoverable and panics with its cause, as [`Gpu`]'s downloads do.
+//! The state lives on the host between stages (upload and download are the host's), so
+//! checkpoints, frames and resume are the CPU backend's: a checkpoint of either backend
+//! resumes on the other ([`SolverState`] is the host slots'). Each step moves x, y, h, V
+//! up and the lists and geometry down, and each solve its matrix and vectors: a correct
+//! path, not yet a fast one.
+//!
+//! # Determinism
+//! On one device and driver every kernel here is deterministic (see [`super`]), and the
+//! host stages are the CPU's: a rerun, or a resume, on the same device gives the same
+//! bits. Against the CPU backend the states differ by the solves' tolerance (another
+//! preconditioner, dot products summed in another order) and by round-off elsewhere.
+//!
+//! A device failure inside `neighbours` (a lost device) is not recoverable and panics
+//! with its cause, as [`Gpu`]'s downloads do; inside a solve it is the step's error.
 
 use super::binning::Binning;
 use super::lists::Lists;
 use super::operators::{DeviceLists, Operators};
+use super::solver::{DeviceSolver, SolveCounts};
 use super::{Gpu, GpuError};
 use crate::config::{Case, Laplacian};
 use crate::linalg::SolveStats;
@@ -29,38 +48,56 @@ use crate::scheme::{
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 
-/// The hybrid backend (see the module doc).
+/// The GPU backend (see the module doc).
 pub struct GpuBackend {
     gpu: &'static Gpu,
+    /// The host stages, their solves on the device.
     cpu: CpuBackend,
     bin: Binning,
     lists: Lists,
     ops: Operators,
+    /// `neighbours` on the device (Schwaiger's Laplacian).
+    device_neighbours: bool,
     /// Neighbour stages run on the device (shared, so a test can see them).
     pub device_neighbour_stages: Arc<AtomicUsize>,
+    /// Where the solves ran.
+    pub solves: Arc<SolveCounts>,
 }
 
 impl GpuBackend {
-    /// The backend on `gpu` (one device for the process: [`Box::leak`] one where it is
-    /// opened) for `case`.
+    /// The backend on `gpu` (one device for the process: [`super::shared`]) for `case`.
     pub fn new(gpu: &'static Gpu, case: &Case) -> Result<GpuBackend, GpuError> {
-        if case.operators.laplacian != Laplacian::Schwaiger {
-            return Err(GpuError::Unsupported(
-                "the Fatehi-Manzari consistent Laplacian rows".into(),
-            ));
-        }
+        let solver = DeviceSolver::new(gpu)?;
+        let solves = Arc::clone(&solver.counts);
         Ok(GpuBackend {
             gpu,
-            cpu: CpuBackend::default(),
+            cpu: CpuBackend::with_device_solver(Arc::new(solver)),
             bin: Binning::new(gpu)?,
             lists: Lists::new(gpu)?,
             ops: Operators::new(gpu)?,
+            device_neighbours: case.operators.laplacian == Laplacian::Schwaiger,
             device_neighbour_stages: Arc::default(),
+            solves,
         })
     }
 
+    /// What runs on the device, stage by stage (every stage not named runs on the host,
+    /// through the CPU backend): the run log and `summary.json`.
+    pub fn device_stages(&self) -> Vec<String> {
+        let mut v = Vec::new();
+        if self.device_neighbours {
+            v.push("neighbours: cell binning, CRS lists, correction matrices (eqs. 3-5)".into());
+        }
+        v.push("predictor: the u and v solves of eq. (10) (BiCGStab, Jacobi)".into());
+        v.push(
+            "pressure_increment: the solves of eq. (11) (BiCGStab, the host's AMG hierarchy with a device W-cycle)"
+                .into(),
+        );
+        v
+    }
+
     /// `neighbours` on the device: the CPU's `neighbours_at_positions`.
-    fn device_neighbours(
+    fn neighbours_on_device(
         &mut self,
         s: &mut State<'_>,
         ctx: &StepContext<'_>,
@@ -91,8 +128,9 @@ impl GpuBackend {
 impl Backend for GpuBackend {
     fn info(&self) -> BackendInfo {
         BackendInfo {
-            name: "gpu-hybrid",
+            name: "gpu",
             adapter: Some(self.gpu.adapter().to_string()),
+            device_stages: self.device_stages(),
         }
     }
     fn upload(&mut self, s: &mut State<'_>) {
@@ -111,7 +149,10 @@ impl Backend for GpuBackend {
         self.cpu.intermediate_positions(s, ctx)
     }
     fn neighbours(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
-        if let Err(e) = self.device_neighbours(s, ctx) {
+        if !self.device_neighbours {
+            return self.cpu.neighbours(s, ctx);
+        }
+        if let Err(e) = self.neighbours_on_device(s, ctx) {
             panic!("GPU neighbour stage failed: {e}");
         }
     }

@@ -272,6 +272,11 @@ impl Bicgstab {
         }
     }
 
+    /// The size of the systems this workspace is for.
+    pub fn size(&self) -> usize {
+        self.dots.n
+    }
+
     /// a . b by the solver's own reduction (for the tests).
     #[cfg(test)]
     pub(super) fn dot_for_tests(

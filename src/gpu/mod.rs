@@ -34,10 +34,11 @@
 //! Integer work (binning, lists' pattern, the pressure matrix's pattern, unknowns and
 //! pin) equals the CPU's exactly, whatever the order the integer atomics ran in.
 //!
-//! The [`Backend`](crate::scheme::Backend) implementation, stage by stage, is for later
-//! sessions: [`backend::GpuBackend`] is a hybrid for the tests (`neighbours` on the
-//! device, the rest on the CPU), [`STAGES`] lists each stage and what it still needs,
-//! and [`crate::scheme::select`] refuses `--backend gpu` with the first missing stage.
+//! * [`solver`]: the step's sparse solves on the device, behind the scheme's
+//!   `SparseSolver` hook.
+//! * [`backend::GpuBackend`]: the backend of `--backend gpu`, `neighbours` and every
+//!   sparse solve on the device, the other stages on the host through the CPU backend;
+//!   [`STAGES`] lists each stage and what it still needs.
 
 pub mod amg;
 pub mod assembly;
@@ -46,8 +47,11 @@ pub mod binning;
 pub mod krylov;
 pub mod lists;
 pub mod operators;
+pub mod solver;
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod tests_backend;
 #[cfg(test)]
 mod tests_stages;
 
@@ -176,6 +180,15 @@ impl fmt::Display for GpuError {
 }
 
 impl std::error::Error for GpuError {}
+
+/// The process's device: the first adapter with f64 shaders ([`Want::AnyF64`]),
+/// opened once (the GPU backend of a run and the tests share it).
+pub fn shared() -> Result<&'static Gpu, GpuError> {
+    static GPU: std::sync::OnceLock<Result<Gpu, GpuError>> = std::sync::OnceLock::new();
+    GPU.get_or_init(|| Gpu::open(Want::AnyF64))
+        .as_ref()
+        .map_err(Clone::clone)
+}
 
 /// Threads per workgroup of every kernel (the WGSL's `@workgroup_size`).
 pub const WORKGROUP: u32 = 64;
@@ -451,26 +464,26 @@ pub struct Kernel {
 }
 
 /// Where each stage of the [`Backend`](crate::scheme::Backend) seam stands on the GPU:
-/// (stage, what is done, what remains). The run's backends run every stage on the CPU;
-/// the hybrid [`backend::GpuBackend`] (tests only, not selectable) runs `neighbours` on
-/// the device and every other stage through the CPU backend. The other kernels below
-/// are tested against their CPU twins but not yet called by a backend.
+/// (stage, what runs on the device in [`backend::GpuBackend`], what remains). A stage
+/// with nothing done runs on the host through the CPU backend (an honest fallback, and
+/// not listed among the backend's device stages); other kernels named here are tested
+/// against their CPU twins but not yet called by the backend.
 pub const STAGES: &[(&str, &str, &str)] = &[
     (
         "upload / download",
-        "f64 and u32 buffers up and down (Gpu::upload_*, download_*)",
-        "the particle store and derived arrays kept on the device between steps",
+        "",
+        "the particle store and derived arrays kept on the device between steps (the host store is the state now)",
     ),
     (
         "reorder",
-        "cell binning with a parallel prefix sum: cell_start and order bit-identical to the CPU's (binning.rs)",
-        "the grid's bounding box as a device reduction, the permutation of every particle array",
+        "",
+        "cell binning with a parallel prefix sum is done (binning.rs); the bounding box as a device reduction, the permutation of every particle array",
     ),
     ("intermediate_positions", "", "eq. (9) with periodic wrap"),
     (
         "neighbours",
-        "CRS neighbour lists from the device grid, the CPU's pattern exactly (lists.rs); correction matrices G_i, b_i, L_i (eqs. 3-5); run in the time step by the hybrid GpuBackend (backend.rs)",
-        "the Fatehi-Manzari consistent Laplacian rows",
+        "CRS neighbour lists from the device grid, the CPU's pattern exactly (lists.rs); correction matrices G_i, b_i, L_i (eqs. 3-5)",
+        "the Fatehi-Manzari consistent Laplacian rows (that case runs the stage on the host)",
     ),
     ("free_surface", "", "the Marrone scan (eqs. 6-8)"),
     (
@@ -482,26 +495,27 @@ pub const STAGES: &[(&str, &str, &str)] = &[
     ("dummies", "", "dummy pressure and wall velocity"),
     (
         "predictor",
-        "BiCGStab with device reductions, Jacobi (krylov.rs)",
-        "the viscous matrix in CSR (eq. 10), an ILU-free preconditioner for it",
+        "the u and v solves: BiCGStab with device reductions, Jacobi (krylov.rs, solver.rs)",
+        "the viscous matrix in CSR (eq. 10) and its right-hand side; grad p^n",
     ),
     (
         "pressure_increment",
-        "Rhie-Chow divergence (eqs. 24-26), the pressure matrix in CSR (assembly.rs), BiCGStab with Jacobi or the host-built AMG with a device W-cycle (krylov.rs, amg.rs)",
-        "the right-hand side and its mean, the kept-preconditioner policy, contact walls, the pinned row's closure; scalars of the iteration on the device",
+        "every solve (contact passes and the pinned row's closure included): BiCGStab with the host-built AMG and a device W-cycle (krylov.rs, amg.rs, solver.rs)",
+        "the matrix from the device assembly (assembly.rs, tested, not yet called), the Rhie-Chow divergence (rhie_chow.wgsl, tested, not yet called), the right-hand side and its mean; scalars of the iteration on the device",
     ),
     (
         "correction",
-        "gradient kernel (eq. 3)",
-        "eqs. (12), (13) and the dummies",
+        "",
+        "eqs. (12), (13) and the dummies (the gradient kernel is done)",
     ),
     (
         "max_divergence",
-        "divergence kernel (eq. 3)",
-        "the max reduction over fluid off the surface",
+        "",
+        "the max reduction over fluid off the surface (the divergence kernel is done)",
     ),
     ("final_positions", "", "eq. (14)"),
     ("shifting", "", "ghosts and eqs. (32)-(36)"),
+    ("absorption", "", "eqs. (27)-(29)"),
     (
         "open_boundary_transfer",
         "",
@@ -512,6 +526,6 @@ pub const STAGES: &[(&str, &str, &str)] = &[
     (
         "solver_state",
         "",
-        "the kept preconditioners' state for checkpoints",
+        "the host slots' state, shared with the CPU backend (checkpoints resume across backends)",
     ),
 ];

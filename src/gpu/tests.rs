@@ -24,18 +24,16 @@
 
 use super::binning::Binning;
 use super::operators::{DeviceGeometry, DeviceLists, Operators};
-use super::{Gpu, Want};
+use super::{Gpu, GpuError};
 use crate::neighbours::{CellGrid, NeighbourLists};
 use crate::operators::{self, Geometry};
 use crate::particles::Periodicity;
 use crate::verify::{self, Lattice};
 use std::io::Write;
-use std::sync::OnceLock;
 
-/// The device of the tests, opened once ([`None`] when there is no f64 adapter).
-fn device() -> &'static Result<Gpu, String> {
-    static GPU: OnceLock<Result<Gpu, String>> = OnceLock::new();
-    GPU.get_or_init(|| Gpu::open(Want::AnyF64).map_err(|e| e.to_string()))
+/// The device of the tests, opened once: the process's ([`super::shared`]).
+fn device() -> Result<&'static Gpu, GpuError> {
+    super::shared()
 }
 
 /// The test device, or `None` after saying plainly that `test` was skipped; panics

@@ -497,7 +497,7 @@ fn solve_both(gpu: &super::Gpu, k: &Krylov, a: &CsrMatrix, b: &[f64]) -> String 
     };
     let (gj, tj) = device_solve(gpu, k, &sys, a, b);
     let amg = Amg::new(a, &AmgOptions::default()).unwrap();
-    let ak = AmgKernels::new(gpu).unwrap();
+    let ak = std::sync::Arc::new(AmgKernels::new(gpu).unwrap());
     let damg = DeviceAmg::new(gpu, &ak, &amg).unwrap();
     let sys = DeviceSystem {
         a: &da,
@@ -543,54 +543,4 @@ fn gpu_solve_report() {
     say(&format!("tank 10k: {}", solve_both(gpu, &k, &m.a, &b)));
 }
 
-/// The hybrid backend (`neighbours` on the device, the rest on the CPU) steps a tank as
-/// the CPU backend does, over 5 steps. Its device lists and correction matrices are the
-/// CPU's to round-off (the tests above; bit-identical on lavapipe); each step's solves
-/// stop at the relative residual `tol`, so a round-off difference in their matrices
-/// moves their answers by the solver's stopping slack, measured at most 2.9 tol |dp| in
-/// `the_last_increment_is_a_better_guess_than_zero` (a changed initial guess, a larger
-/// perturbation than round-off). Bound per field: 100 tol (steps) max |f| of the CPU's
-/// field, as that test allows per step; a stage gone wrong on the device (a missing
-/// pair, a wrong G) moves the state by orders more.
-#[test]
-fn hybrid_backend_steps_as_the_cpu() {
-    use super::backend::GpuBackend;
-    use std::sync::atomic::Ordering;
-    let Some(gpu) = gpu_or_skip("hybrid_backend_steps_as_the_cpu") else {
-        return;
-    };
-    let mut cpu = tank(20);
-    let mut hyb = tank(20);
-    let backend = GpuBackend::new(gpu, &hyb.case).unwrap();
-    let ran = backend.device_neighbour_stages.clone();
-    hyb.set_backend(Box::new(backend));
-    assert_eq!(hyb.backend_info().name, "gpu-hybrid");
-    let steps = 5;
-    for _ in 0..steps {
-        cpu.advance().unwrap();
-        hyb.advance().unwrap();
-    }
-    hyb.download();
-    assert!(
-        ran.load(Ordering::Relaxed) >= steps,
-        "the device ran the neighbour stage"
-    );
-    let tol = cpu.case.solver.tolerance;
-    let (a, b) = (&hyb.particles, &cpu.particles);
-    for (what, fa, fb) in [
-        ("x", &a.x, &b.x),
-        ("y", &a.y, &b.y),
-        ("u", &a.u, &b.u),
-        ("v", &a.v, &b.v),
-        ("p", &a.p, &b.p),
-    ] {
-        let scale = fb.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let bound = vec![100.0 * tol * steps as f64 * scale; fb.len()];
-        check(
-            &format!("hybrid after {steps} steps: {what}"),
-            fa,
-            fb,
-            &bound,
-        );
-    }
-}
+// The backend in the time step: `tests_backend.rs`.

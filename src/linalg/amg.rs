@@ -978,6 +978,8 @@ pub(crate) struct AmgWork {
 /// Aggregation algebraic multigrid preconditioner: one cycle per
 /// [`Preconditioner::apply`]. See the module documentation.
 pub struct Amg {
+    /// Which build this is ([`Amg::build_id`]).
+    build: u64,
     levels: Vec<Level>,
     coarsest: Coarsest,
     coarse_n: usize,
@@ -1055,7 +1057,17 @@ impl std::fmt::Debug for Amg {
     }
 }
 
+/// The next [`Amg::build_id`] (process-wide, so that no two builds share one).
+static NEXT_BUILD: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+
 impl Amg {
+    /// Which build of a hierarchy this is: a new one for every [`Amg::new`] and
+    /// [`Amg::rebuild`] in the process, so that a copy of the hierarchy elsewhere (the
+    /// GPU backend's, uploaded from [`Amg::export`]) knows when it is out of date.
+    pub fn build_id(&self) -> u64 {
+        self.build
+    }
+
     /// Builds the hierarchy for `a`. Fails with [`LinalgError::ZeroPivot`]
     /// if a diagonal entry is missing, zero or not finite (the smoother divides
     /// by it; `row` is then a row of the level where this happened, the finest
@@ -1063,6 +1075,7 @@ impl Amg {
     /// numerically singular (`row`: the pivot step of its dense LU).
     pub fn new(a: &CsrMatrix, opts: &AmgOptions) -> Result<Amg, LinalgError> {
         let mut amg = Amg {
+            build: 0,
             levels: Vec::new(),
             coarsest: Coarsest::Dense(DenseLu::default()),
             coarse_n: 0,
@@ -1077,6 +1090,7 @@ impl Amg {
     /// the previous one. Fails as [`Amg::new`]; the hierarchy is then unusable
     /// until a rebuild succeeds.
     pub fn rebuild(&mut self, a: &CsrMatrix) -> Result<(), LinalgError> {
+        self.build = NEXT_BUILD.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let opts = &self.opts;
         let st = &mut self.store;
         while let Some(l) = self.levels.pop() {
@@ -1318,6 +1332,10 @@ impl Amg {
 }
 
 impl Preconditioner for Amg {
+    fn kind(&self) -> super::PreconditionerKind<'_> {
+        super::PreconditionerKind::Amg(self)
+    }
+
     /// One cycle for `A z = r` from `z = 0`. Allocates only to grow `work`.
     fn apply(&self, r: &[f64], z: &mut [f64], work: &mut PreconditionerWorkspace) {
         assert_eq!(r.len(), self.n(), "Amg::apply: r has the wrong length");

@@ -72,6 +72,10 @@ impl DirectLu {
 }
 
 impl Preconditioner for DirectLu {
+    fn kind(&self) -> super::PreconditionerKind<'_> {
+        super::PreconditionerKind::Exact
+    }
+
     /// The exact inverse. faer's solve takes its scratch from the heap, so a direct
     /// solve allocates per application (direct is for small cases; the iterative
     /// default allocates nothing per step).

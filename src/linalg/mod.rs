@@ -73,6 +73,24 @@ impl std::error::Error for LinalgError {}
 pub trait Preconditioner: Sync {
     /// Computes `z = M^{-1} r`. `r` and `z` have the matrix dimension.
     fn apply(&self, r: &[f64], z: &mut [f64], work: &mut PreconditionerWorkspace);
+
+    /// What this preconditioner is, for a solver that runs elsewhere than the host
+    /// (the GPU backend's device solves, `crate::gpu::solver`): an AMG hierarchy it can
+    /// take over, an exact inverse that must stay on the host, or anything else.
+    fn kind(&self) -> PreconditionerKind<'_> {
+        PreconditionerKind::Other
+    }
+}
+
+/// [`Preconditioner::kind`].
+#[derive(Debug, Clone, Copy)]
+pub enum PreconditionerKind<'a> {
+    /// An aggregation AMG hierarchy ([`Amg::export`] gives its arrays).
+    Amg(&'a Amg),
+    /// The exact inverse (`method = "direct"`).
+    Exact,
+    /// Jacobi, ILU(0), the identity.
+    Other,
 }
 
 /// Scratch of [`Preconditioner::apply`], owned by the caller and reused across

@@ -340,7 +340,7 @@ fn choose_backend(case: &Case, opts: &RunOptions) -> Result<Selection, RunError>
 /// The run log's line on the backend that steps `sim` (and, for `auto`, why).
 fn log_backend(sel: &Selection, sim: &Simulation) {
     let info = sim.backend_info();
-    debug_assert_eq!(info, sel.info);
+    debug_assert_eq!(info.name, sel.info.name);
     if sel.reason.is_empty() {
         log::info!("isph: backend {info}");
     } else {
@@ -361,12 +361,14 @@ pub fn run_case(case: Case, opts: &RunOptions) -> Result<RunSummary, RunError> {
     let started = Instant::now();
     let out = opts.out.as_path();
     let backend = choose_backend(&case, opts)?;
+    let stepper = backend.backend(&case).map_err(RunError::Backend)?;
     prepare_dir(out, opts.force)?;
     let case_toml = config::resolved_toml(&case);
     let resolved = out.join("case.resolved.toml");
     write_atomic(&resolved, case_toml.as_bytes()).at(&resolved)?;
 
-    let sim = Simulation::new(case);
+    let mut sim = Simulation::new(case);
+    sim.set_backend(stepper);
     let particles = sim.particles.len();
     let fluid = sim.particles.count(Kind::Fluid);
     let t_end = sim.case.time.t_end;

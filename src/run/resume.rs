@@ -111,6 +111,7 @@ pub fn resume_run(opts: &RunOptions) -> Result<RunSummary, RunError> {
     }
     let case = config::load_case(&resolved).map_err(RunError::Case)?;
     let backend = super::choose_backend(&case, opts)?;
+    let stepper = backend.backend(&case).map_err(RunError::Backend)?;
     let ck_dir = out.join(checkpoint::DIR_NAME);
     checkpoint::remove_temp_files(&ck_dir).at(&ck_dir)?;
     let latest = match checkpoint::latest(&ck_dir).at(&ck_dir)? {
@@ -197,6 +198,9 @@ pub fn resume_run(opts: &RunOptions) -> Result<RunSummary, RunError> {
     let case_toml = config::resolved_toml(&case);
     let step = state.step as usize;
     let mut sim = Simulation::from_state(case, state.particles, state.t, step, state.initial_dt);
+    // The backend of this run, whichever wrote the checkpoint: the state and the
+    // solver state are the host's on both.
+    sim.set_backend(stepper);
     sim.restore_solver_state(&state.solver)
         .map_err(|e| RunError::Resume {
             dir: out.to_path_buf(),

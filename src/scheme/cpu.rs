@@ -7,7 +7,7 @@ use super::positions::{self, StartOfStep};
 use super::predictor::{self, PredictorVectors, ViscousWork};
 use super::pressure::{self, Near, PressureVectors, PressureWork};
 use super::shifting::{self, GhostSet, Ghosts};
-use super::solve::{Choice, SolverState, System};
+use super::solve::{Choice, SolverState, SparseSolver, System};
 use super::{absorption, boundary, free_surface, StepError};
 use crate::diagnostics::wall_distance;
 use crate::linalg::{BicgstabWorkspace, SolveStats};
@@ -15,6 +15,7 @@ use crate::neighbours::{self, CellGrid};
 use crate::operators;
 use crate::particles::{Kind, Particles, ReorderScratch};
 use crate::setup;
+use std::sync::Arc;
 
 /// Arrays reused every step, sized by the first steps.
 #[derive(Debug, Default)]
@@ -69,6 +70,17 @@ impl Workspace {
 #[derive(Debug, Default)]
 pub struct CpuBackend {
     work: Workspace,
+}
+
+impl CpuBackend {
+    /// The CPU stages with every sparse solve of the predictor and the pressure stage
+    /// on `device` ([`SparseSolver`]): the GPU backend's host stages.
+    pub fn with_device_solver(device: Arc<dyn SparseSolver>) -> CpuBackend {
+        let mut b = CpuBackend::default();
+        b.work.viscous.device = Some(Arc::clone(&device));
+        b.work.pressure.device = Some(device);
+        b
+    }
 }
 
 impl Backend for CpuBackend {

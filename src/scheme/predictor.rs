@@ -17,6 +17,8 @@ pub struct ViscousWork {
     pub a: CsrMatrix,
     pub assembly: Assembly,
     pub pc: PreconditionerSlot,
+    /// The solver of the GPU backend, where the solves run on the device.
+    pub device: Option<std::sync::Arc<dyn super::solve::SparseSolver>>,
 }
 
 /// The vectors the predictor reads and writes: one right-hand side, solution and
@@ -84,6 +86,7 @@ pub fn predictor(
     // One factorisation serves both components: it is the same matrix. It is kept
     // across steps while it converges well (`PreconditionerSlot::prepare`).
     let opts = ctx.solver_options();
+    let dev = work.device.as_deref();
     let pp: &Particles = p;
     // The two components are independent solves with the same matrix and
     // preconditioner: side by side, each on its own workspace (the ILU(0) triangular
@@ -118,6 +121,7 @@ pub fn predictor(
             pc,
             opts: &opts,
             which,
+            device: dev,
         };
         solve(&ls, rhs, sol, ws)
     };
@@ -125,10 +129,18 @@ pub fn predictor(
     let [xu, xv] = sol;
     let [wu, wv] = ws;
     let mut both = |pc: &dyn Preconditioner| {
-        let (su, sv) = rayon::join(
-            || component(pc, 0, &mut *ru, &mut *xu, &mut *wu),
-            || component(pc, 1, &mut *rv, &mut *xv, &mut *wv),
-        );
+        let (su, sv) = if dev.is_some() {
+            // One device queue: the two solves one after the other.
+            (
+                component(pc, 0, &mut *ru, &mut *xu, &mut *wu),
+                component(pc, 1, &mut *rv, &mut *xv, &mut *wv),
+            )
+        } else {
+            rayon::join(
+                || component(pc, 0, &mut *ru, &mut *xu, &mut *wu),
+                || component(pc, 1, &mut *rv, &mut *xv, &mut *wv),
+            )
+        };
         Ok::<_, StepError>([su?, sv?])
     };
     let pk = Choice::from(&ctx.case.solver);

@@ -3,7 +3,7 @@
 
 use super::assemble::{assemble_into, Assembly};
 use super::backend::StepContext;
-use super::solve::{solve, Choice, LinearSolve, PreconditionerSlot, Solve, System};
+use super::solve::{solve, Choice, LinearSolve, PreconditionerSlot, Solve, SparseSolver, System};
 use super::StepError;
 use super::{compatibility, contact, free_surface};
 use crate::linalg::{BicgstabWorkspace, CsrMatrix, Preconditioner, SolveStats, SolverOptions};
@@ -36,6 +36,14 @@ pub struct PressureWork {
     pub closure: [Vec<f64>; 2],
     /// Contact walls and their bounds, and which are held (`contact`).
     pub contact: (Vec<(usize, f64)>, Vec<bool>),
+    /// The solver of the GPU backend, where the solves run on the device.
+    pub device: Option<std::sync::Arc<dyn SparseSolver>>,
+}
+
+impl std::fmt::Debug for dyn SparseSolver {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("device sparse solver")
+    }
 }
 
 /// Assemble -lap dp with the case's Laplacian (`[operators] laplacian`); each dummy's coefficient goes into its
@@ -141,12 +149,14 @@ fn pressure_solve<'a>(
     a: &'a CsrMatrix,
     pc: &'a dyn Preconditioner,
     opts: &'a SolverOptions,
+    device: Option<&'a dyn SparseSolver>,
 ) -> LinearSolve<'a> {
     LinearSolve {
         a,
         pc,
         opts,
         which: Solve::Pressure,
+        device,
     }
 }
 
@@ -246,9 +256,10 @@ pub fn pressure_increment(
     });
     let pk = Choice::from(&ctx.case.solver);
     let opts = ctx.solver_options();
+    let dev = work.device.as_deref();
     let a = &work.matrix.a;
     let first_try = solve(
-        &pressure_solve(a, work.pc.prepare(a, pk, System::Pressure)?, &opts),
+        &pressure_solve(a, work.pc.prepare(a, pk, System::Pressure)?, &opts, dev),
         rhs,
         dp,
         ws,
@@ -258,7 +269,7 @@ pub fn pressure_increment(
         Err(StepError::SolverFailed { .. }) if !work.pc.is_fresh() => {
             dp.fill(0.0);
             solve(
-                &pressure_solve(a, work.pc.rebuild(a, pk, System::Pressure)?, &opts),
+                &pressure_solve(a, work.pc.rebuild(a, pk, System::Pressure)?, &opts, dev),
                 rhs,
                 dp,
                 ws,
@@ -266,7 +277,7 @@ pub fn pressure_increment(
         }
         other => other?,
     };
-    let ls = pressure_solve(a, work.pc.current(), &opts);
+    let ls = pressure_solve(a, work.pc.current(), &opts, dev);
     let first = st.iterations;
     let mut changed_matrix = false;
     if has_dirichlet {
@@ -276,7 +287,7 @@ pub fn pressure_increment(
         if !walls.is_empty() {
             let slot = &mut work.pc;
             let resolve = |a: &CsrMatrix, b: &[f64], x: &mut [f64]| {
-                let ls = pressure_solve(a, slot.rebuild(a, pk, System::Pressure)?, &opts);
+                let ls = pressure_solve(a, slot.rebuild(a, pk, System::Pressure)?, &opts, dev);
                 Ok::<_, StepError>(solve(&ls, b, x, ws)?.iterations)
             };
             let a = &mut work.matrix.a;

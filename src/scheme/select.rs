@@ -1,15 +1,16 @@
 //! Backend selection: `[solver] backend` of the case, or `isph run --backend`.
 //!
 //! * `cpu`: the rayon backend; no adapter is probed.
-//! * `gpu`: the wgpu backend (`crate::gpu`) on the first adapter with f64 shaders
-//!   (hardware first, a software driver such as lavapipe otherwise). An error when there
-//!   is none, when the binary was built without the `gpu` feature, and, until every
-//!   stage of the seam runs on the device, an error naming the first stage missing
-//!   (`crate::gpu::STAGES` lists them all).
-//! * `auto`: the GPU backend on a hardware adapter with f64 when there is one and the
-//!   backend is complete; the CPU otherwise, with the reason in the run log. A software
-//!   driver is never chosen by `auto`: it is slower than the CPU backend.
+//! * `gpu`: the wgpu backend (`crate::gpu::backend`) on the first adapter with f64
+//!   shaders (hardware first, a software driver such as lavapipe otherwise). An error
+//!   when there is none or when the binary was built without the `gpu` feature. The
+//!   stages not yet on the device run on the host, and the backend's [`BackendInfo`]
+//!   lists those that run on the device (`crate::gpu::STAGES` says what remains).
+//! * `auto`: the CPU for now, with the reason in the run log: the GPU backend still
+//!   runs most stages on the host and is not faster. A software driver is never chosen
+//!   by `auto`: it is slower than the CPU backend.
 
+use super::{Backend, CpuBackend};
 use crate::config::BackendChoice;
 use std::fmt;
 
@@ -20,6 +21,9 @@ pub struct BackendInfo {
     pub name: &'static str,
     /// The GPU adapter (name, type, driver), for the GPU backend.
     pub adapter: Option<String>,
+    /// What runs on the device, stage by stage; every other stage runs on the host
+    /// (empty for the CPU backend).
+    pub device_stages: Vec<String>,
 }
 
 impl BackendInfo {
@@ -27,6 +31,7 @@ impl BackendInfo {
         BackendInfo {
             name: "cpu",
             adapter: None,
+            device_stages: Vec::new(),
         }
     }
 }
@@ -34,7 +39,13 @@ impl BackendInfo {
 impl fmt::Display for BackendInfo {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match &self.adapter {
-            Some(a) => write!(f, "{} on {a}", self.name),
+            Some(a) if self.device_stages.is_empty() => write!(f, "{} on {a}", self.name),
+            Some(a) => write!(
+                f,
+                "{} on {a}; on the device: {}; every other stage on the host",
+                self.name,
+                self.device_stages.join("; ")
+            ),
             None => write!(
                 f,
                 "{} ({} threads)",
@@ -52,8 +63,9 @@ pub enum SelectError {
     NoAdapter(String),
     /// `gpu` asked for in a binary built without the `gpu` feature.
     NotBuilt,
-    /// `gpu` asked for, an adapter found, but a stage of the seam is not on the GPU yet.
-    NotImplemented { adapter: String, stage: String },
+    /// `gpu` asked for, an adapter found, but the backend could not be set up on it
+    /// (a kernel failed to compile, a device limit).
+    Device { adapter: String, reason: String },
 }
 
 impl fmt::Display for SelectError {
@@ -68,10 +80,10 @@ impl fmt::Display for SelectError {
                 "backend `gpu` asked for, but this isph was built without the `gpu` feature \
                  (cargo build --release --features gpu)"
             ),
-            SelectError::NotImplemented { adapter, stage } => write!(
+            SelectError::Device { adapter, reason } => write!(
                 f,
-                "backend `gpu` on {adapter}: not yet implemented: stage `{stage}` (the GPU \
-                 backend is being built, issue 12); use `--backend cpu`"
+                "backend `gpu` on {adapter}: the GPU backend could not be set up: {reason}; \
+                 use `--backend cpu`"
             ),
         }
     }
@@ -82,18 +94,42 @@ impl std::error::Error for SelectError {}
 /// The outcome of [`select`]: the backend to run, and for `auto` why it was taken.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Selection {
+    /// "cpu" or "gpu", and the adapter (the backend's own [`BackendInfo`], with its
+    /// device stages, comes from [`Selection::backend`]).
     pub info: BackendInfo,
     /// One line for the run log on how the choice was made (empty for `cpu`).
     pub reason: String,
 }
 
-/// The first stage of the seam not yet on the GPU, if any.
+impl Selection {
+    /// The backend selected, for `case`: the CPU backend, or the GPU backend on the
+    /// process's device ([`crate::gpu::shared`]).
+    pub fn backend(
+        &self,
+        case: &crate::config::Case,
+    ) -> Result<Box<dyn Backend + Send>, SelectError> {
+        if self.info.name == "cpu" {
+            return Ok(Box::new(CpuBackend::default()));
+        }
+        gpu_backend(case)
+    }
+}
+
 #[cfg(feature = "gpu")]
-fn missing_stage() -> Option<&'static str> {
-    crate::gpu::STAGES
-        .iter()
-        .find(|(_, _, remains)| !remains.is_empty())
-        .map(|(stage, _, _)| *stage)
+fn gpu_backend(case: &crate::config::Case) -> Result<Box<dyn Backend + Send>, SelectError> {
+    let gpu = crate::gpu::shared().map_err(|e| SelectError::NoAdapter(e.to_string()))?;
+    match crate::gpu::backend::GpuBackend::new(gpu, case) {
+        Ok(b) => Ok(Box::new(b)),
+        Err(e) => Err(SelectError::Device {
+            adapter: gpu.adapter().to_string(),
+            reason: e.to_string(),
+        }),
+    }
+}
+
+#[cfg(not(feature = "gpu"))]
+fn gpu_backend(_: &crate::config::Case) -> Result<Box<dyn Backend + Send>, SelectError> {
+    Err(SelectError::NotBuilt)
 }
 
 /// Resolve `choice` to the backend that runs (see the module docs).
@@ -110,22 +146,15 @@ pub fn select(choice: BackendChoice) -> Result<Selection, SelectError> {
 
 #[cfg(feature = "gpu")]
 fn select_gpu() -> Result<Selection, SelectError> {
-    use crate::gpu::{Gpu, Want};
-    let gpu = Gpu::open(Want::AnyF64).map_err(|e| SelectError::NoAdapter(e.to_string()))?;
-    let adapter = gpu.adapter().to_string();
-    match missing_stage() {
-        Some(stage) => Err(SelectError::NotImplemented {
-            adapter,
-            stage: stage.to_string(),
-        }),
-        None => Ok(Selection {
-            info: BackendInfo {
-                name: "gpu",
-                adapter: Some(adapter),
-            },
-            reason: "asked for".into(),
-        }),
-    }
+    let gpu = crate::gpu::shared().map_err(|e| SelectError::NoAdapter(e.to_string()))?;
+    Ok(Selection {
+        info: BackendInfo {
+            name: "gpu",
+            adapter: Some(gpu.adapter().to_string()),
+            device_stages: Vec::new(),
+        },
+        reason: "asked for".into(),
+    })
 }
 
 #[cfg(not(feature = "gpu"))]
@@ -133,24 +162,19 @@ fn select_gpu() -> Result<Selection, SelectError> {
     Err(SelectError::NotBuilt)
 }
 
+/// `auto` stays on the CPU: the GPU backend runs most stages on the host and moves the
+/// state across every step, so it is not yet faster than the CPU backend on any
+/// adapter; a software driver never is.
 #[cfg(feature = "gpu")]
 fn select_auto() -> Selection {
     use crate::gpu::{Gpu, Want};
-    let reason = match (Gpu::open(Want::Hardware), missing_stage()) {
-        (Err(e), _) => format!("auto: {e}"),
-        (Ok(gpu), Some(stage)) => format!(
-            "auto: {} has f64, but the GPU backend does not yet implement stage `{stage}`",
+    let reason = match Gpu::open(Want::Hardware) {
+        Err(e) => format!("auto: {e}"),
+        Ok(gpu) => format!(
+            "auto: {} has f64, but the GPU backend still runs most stages on the host \
+             (not yet faster than the CPU); ask for it with `--backend gpu`",
             gpu.adapter()
         ),
-        (Ok(gpu), None) => {
-            return Selection {
-                info: BackendInfo {
-                    name: "gpu",
-                    adapter: Some(gpu.adapter().to_string()),
-                },
-                reason: "auto: hardware adapter with f64".into(),
-            }
-        }
     };
     Selection {
         info: BackendInfo::cpu(),
@@ -177,8 +201,8 @@ mod tests {
         assert!(s.reason.is_empty());
     }
 
-    /// `auto` runs on the CPU while the GPU backend is incomplete, whatever adapters
-    /// the machine has, and says why.
+    /// `auto` runs on the CPU while the GPU backend runs most stages on the host,
+    /// whatever adapters the machine has (never a software driver), and says why.
     #[test]
     fn auto_falls_back_to_cpu_with_a_reason() {
         let s = select(BackendChoice::Auto).unwrap();
@@ -186,19 +210,23 @@ mod tests {
         assert!(s.reason.starts_with("auto: "), "{}", s.reason);
     }
 
-    /// `gpu` is an error until every stage is on the device: no adapter, or the first
-    /// missing stage, never a silent CPU run.
+    /// `gpu` runs on an f64 adapter (lavapipe here) and names it, or is a clear error
+    /// (no adapter, no `gpu` feature), never a silent CPU run.
     #[test]
-    fn gpu_is_a_clear_error_until_complete() {
-        let e = select(BackendChoice::Gpu).unwrap_err();
-        let text = e.to_string();
-        match e {
-            SelectError::NoAdapter(_) => assert!(text.contains("f64"), "{text}"),
-            SelectError::NotImplemented { ref stage, .. } => {
-                assert!(text.contains("not yet implemented: stage"), "{text}");
-                assert!(!stage.is_empty());
+    fn gpu_runs_on_an_f64_adapter_or_is_a_clear_error() {
+        match select(BackendChoice::Gpu) {
+            Ok(s) => {
+                assert_eq!(s.info.name, "gpu");
+                assert!(s.info.adapter.as_deref().is_some_and(|a| a.contains("f64")));
             }
-            SelectError::NotBuilt => assert!(text.contains("`gpu` feature"), "{text}"),
+            Err(e) => {
+                let text = e.to_string();
+                match e {
+                    SelectError::NoAdapter(_) => assert!(text.contains("f64"), "{text}"),
+                    SelectError::NotBuilt => assert!(text.contains("`gpu` feature"), "{text}"),
+                    SelectError::Device { .. } => panic!("{text}"),
+                }
+            }
         }
     }
 }

@@ -249,16 +249,40 @@ pub struct LinearSolve<'a> {
     pub pc: &'a dyn Preconditioner,
     pub opts: &'a SolverOptions,
     pub which: Solve,
+    /// Where the solve runs when not on the host (the GPU backend's device solver);
+    /// `None`: [`bicgstab`] here.
+    pub device: Option<&'a dyn SparseSolver>,
 }
 
-/// BiCGStab from the guess in `x`; not converging is a [`StepError::SolverFailed`].
+/// A solver of the step's sparse systems off the host: the GPU backend
+/// (`crate::gpu::solver::DeviceSolver`) puts one into the CPU stages' work
+/// ([`super::predictor::ViscousWork::device`], [`super::pressure::PressureWork::device`]),
+/// so that the assembly, the kept-preconditioner policy, the contact passes and the
+/// pinned row's closure stay one code path while every BiCGStab of the step runs on
+/// the device. It solves `ls.a x = b` from the guess in `x` to `ls.opts`, with a device
+/// form of `ls.pc` ([`Preconditioner::kind`]), and returns the statistics as
+/// [`bicgstab`] does (not converging is not an error here: [`solve`] makes it one).
+pub trait SparseSolver: Send + Sync {
+    fn solve(
+        &self,
+        ls: &LinearSolve<'_>,
+        b: &[f64],
+        x: &mut [f64],
+    ) -> Result<SolveStats, StepError>;
+}
+
+/// BiCGStab from the guess in `x` (on the host, or on `ls.device`); not converging is
+/// a [`StepError::SolverFailed`].
 pub fn solve(
     ls: &LinearSolve<'_>,
     b: &[f64],
     x: &mut [f64],
     ws: &mut BicgstabWorkspace,
 ) -> Result<SolveStats, StepError> {
-    let st = bicgstab(ls.a, b, x, ls.pc, ls.opts, ws);
+    let st = match ls.device {
+        Some(d) => d.solve(ls, b, x)?,
+        None => bicgstab(ls.a, b, x, ls.pc, ls.opts, ws),
+    };
     if !st.converged {
         return Err(StepError::SolverFailed {
             stage: ls.which.name(),
