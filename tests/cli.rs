@@ -855,10 +855,12 @@ fn table1_bad_options_exit_2_writing_nothing() {
     fs::remove_dir_all(&dir).unwrap();
 }
 
-/// `--backend`: `auto` runs on the CPU while the GPU backend is incomplete and the log
-/// says why; `gpu` exits 2 before writing anything, saying either that no adapter with
-/// f64 shaders exists or which stage is not yet on the GPU; a bad name is refused by
-/// the argument parser; `[solver] backend` in the case does the same as the flag.
+/// `--backend`: `auto` runs on the CPU (the GPU backend runs most stages on the host)
+/// and the log says why; `gpu` runs on an adapter with f64 shaders (lavapipe in CI),
+/// the log and `summary.json` naming it and the stages that ran on the device, and
+/// without one exits 2 before writing anything, saying that no adapter with f64
+/// shaders exists; a bad name is refused by the argument parser; `[solver] backend` in
+/// the case does the same as the flag.
 #[test]
 fn backend_choice_is_logged_or_refused() {
     let dir = temp_dir("backend");
@@ -874,6 +876,10 @@ fn backend_choice_is_logged_or_refused() {
     assert!(err.contains("auto: "), "the reason: {err}");
     assert_eq!(summary(&out)["provenance"]["backend"], "cpu");
 
+    #[cfg(feature = "gpu")]
+    let have_gpu = isph::gpu::shared().is_ok();
+    #[cfg(not(feature = "gpu"))]
+    let have_gpu = false;
     for (name, args) in [("flag", vec!["--backend", "gpu"]), ("case", vec![])] {
         let case = if args.is_empty() {
             let text = tiny_tank(Some(2)) + "[solver]\nbackend = \"gpu\"\n";
@@ -885,17 +891,35 @@ fn backend_choice_is_logged_or_refused() {
         let mut all = vec!["run", arg(&case), "--out", arg(&out)];
         all.extend(args);
         let o = isph(&all, &dir);
-        assert_exit(&o, 2);
         let err = stderr(&o);
+        if have_gpu {
+            assert_exit(&o, 0);
+            assert!(err.contains("isph: backend gpu on "), "{err}");
+            assert!(err.contains("on the device: "), "{err}");
+            assert!(err.contains("every other stage on the host"), "{err}");
+            let p = &summary(&out)["provenance"];
+            assert_eq!(p["backend"], "gpu");
+            assert!(
+                p["adapter"].as_str().is_some_and(|a| a.contains("f64")),
+                "{p}"
+            );
+            let stages = p["device_stages"].as_array().unwrap();
+            assert!(
+                stages
+                    .iter()
+                    .any(|s| s.as_str().unwrap().starts_with("pressure_increment")),
+                "{p}"
+            );
+            continue;
+        }
+        assert_exit(&o, 2);
         // Mesa's Vulkan loader may print its own lines first (XDG_RUNTIME_DIR unset).
         assert!(
             err.lines().any(|l| l.starts_with("error: backend `gpu`")),
             "{err}"
         );
         assert!(
-            err.contains("f64")
-                || err.contains("not yet implemented: stage `")
-                || err.contains("without the `gpu` feature"),
+            err.contains("f64") || err.contains("without the `gpu` feature"),
             "{err}"
         );
         assert!(!out.exists(), "nothing written: {}", out.display());

@@ -639,3 +639,81 @@ fn resume_refusals() {
     }
     fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The process has an f64 GPU adapter (lavapipe in CI), or the test says plainly that
+/// it was skipped; with `ISPH_REQUIRE_GPU` set (CI) a missing adapter fails it.
+fn gpu_or_skip(test: &str) -> bool {
+    #[cfg(feature = "gpu")]
+    let why = match isph::gpu::shared() {
+        Ok(_) => return true,
+        Err(e) => e.to_string(),
+    };
+    #[cfg(not(feature = "gpu"))]
+    let why = "built without the `gpu` feature".to_string();
+    if std::env::var_os("ISPH_REQUIRE_GPU").is_some_and(|v| v != "0") {
+        panic!("GPU test {test}: ISPH_REQUIRE_GPU is set but {why}");
+    }
+    eprintln!("GPU test {test}: SKIPPED: {why}");
+    false
+}
+
+/// Resume across backends, both ways: the tiny tank run to t = 0.5 on one backend,
+/// continued to t = 1 with `--resume --backend` the other. The resumed run finishes
+/// with the uninterrupted CPU run's 77 steps, its summary names the backend that
+/// resumed it, and its step log agrees with the reference's. Bound: the backends'
+/// velocities differ by the solves' stopping slack, summed over the steps
+/// (`src/gpu/tests_backend.rs`, module doc): per step 2 cond tol (max |du| + max |u|)
+/// <= 4 cond tol max |u|, cond = (L / dx)^2 = (0.6 / 0.05)^2 = 144, tol = 1e-8 (the
+/// default). dt is set by CFL from max |u| and t sums dt, so both agree to a relative
+/// 4 cond tol 77 = 4.4e-4 at most; a resume that lost the state (a restart from rest,
+/// the old dt kept) differs by orders more at the first step after it.
+#[test]
+fn resume_across_backends_both_ways() {
+    if !gpu_or_skip("resume_across_backends_both_ways") {
+        return;
+    }
+    let reference = reference();
+    let (ref_head, ref_rows) = read_csv(&reference.join("steps.csv"));
+    let col = |h: &[String], name: &str| h.iter().position(|c| c == name).unwrap();
+    for (first, second) in [("cpu", "gpu"), ("gpu", "cpu")] {
+        let dir = temp_dir(&format!("across-{first}-{second}"));
+        let case = case_file(
+            &dir,
+            "tiny.toml",
+            &tiny().replace("t_end = 1.0", "t_end = 0.5"),
+        );
+        let out = dir.join("run");
+        let o = isph(&[
+            "run",
+            arg(&case),
+            "--out",
+            arg(&out),
+            "-q",
+            "--backend",
+            first,
+        ]);
+        assert_exit(&o, 0);
+        let resolved = out.join("case.resolved.toml");
+        let text = fs::read_to_string(&resolved).unwrap();
+        fs::write(&resolved, text.replace("t_end = 0.5", "t_end = 1.0")).unwrap();
+        let o = isph(&["run", "--resume", arg(&out), "--backend", second]);
+        assert_exit(&o, 0);
+        let summary = summary_without_wall_clock(&out);
+        assert_eq!(summary["status"], "finished");
+        assert_eq!(summary["steps"], 77, "{first} -> {second}");
+        assert_eq!(summary["provenance"]["backend"], second, "{summary}");
+        let (head, rows) = read_csv(&out.join("steps.csv"));
+        assert_eq!(rows.len(), ref_rows.len(), "{first} -> {second}");
+        for name in ["t", "dt"] {
+            let (a, b) = (col(&head, name), col(&ref_head, name));
+            for (k, (r, e)) in rows.iter().zip(&ref_rows).enumerate() {
+                let (r, e) = (r[a], e[b]);
+                assert!(
+                    (r - e).abs() <= 4.0 * 144.0 * 1e-8 * 77.0 * e.abs(),
+                    "{first} -> {second}: row {k} {name} {r} against {e}"
+                );
+            }
+        }
+        fs::remove_dir_all(&dir).unwrap();
+    }
+}
