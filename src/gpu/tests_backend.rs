@@ -182,3 +182,38 @@ fn gpu_backend_steps_taylor_green_as_the_cpu() {
 fn gpu_backend_steps_the_cylinder_as_the_cpu() {
     agree("gpu_cylinder", || cylinder(0.4), &[1, 20]);
 }
+
+/// `method = "direct"` (both systems factorised exactly): the exact inverse is a host
+/// factorisation, so all three solves of the step stay on the host and are counted
+/// there, never as device solves; the step agrees with the CPU backend's direct step
+/// (the same host solves; the device lists and geometry are the CPU's to round-off)
+/// within the solves' slack of the module doc, 2 cond tol max |v|.
+#[test]
+fn direct_solves_stay_on_the_host() {
+    let Some(gpu) = gpu_or_skip("direct_solves_stay_on_the_host") else {
+        return;
+    };
+    let direct = || {
+        let mut sim = tank(20);
+        sim.case.solver.method = crate::config::Method::Direct;
+        sim
+    };
+    let (mut cpu, mut dev) = (direct(), direct());
+    let backend = GpuBackend::new(gpu, &dev.case).unwrap();
+    let solves = backend.solves.clone();
+    dev.set_backend(Box::new(backend));
+    cpu.advance().unwrap();
+    dev.advance().unwrap();
+    dev.download();
+    let [amg, jacobi, host] = solves.get();
+    assert_eq!((amg, jacobi, host), (0, 0, 3));
+    let (c, g) = (&cpu.particles, &dev.particles);
+    let d = &cpu.case.domain;
+    let l = (d.x[1] - d.x[0]).max(d.y[1] - d.y[0]);
+    let cond = (l / cpu.case.resolution.dx).powi(2);
+    let bound = 2.0 * cond * cpu.case.solver.tolerance * max_abs(&c.kind, &c.v).max(1e-300);
+    for (what, a, e) in [("u", &g.u, &c.u), ("v", &g.v, &c.v), ("p", &g.p, &c.p)] {
+        let diff = max_diff(&c.kind, a, e);
+        assert!(diff <= bound, "{what}: {diff:e} against {bound:e}");
+    }
+}

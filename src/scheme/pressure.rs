@@ -40,12 +40,6 @@ pub struct PressureWork {
     pub device: Option<std::sync::Arc<dyn SparseSolver>>,
 }
 
-impl std::fmt::Debug for dyn SparseSolver {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str("device sparse solver")
-    }
-}
-
 /// Assemble -lap dp with the case's Laplacian (`[operators] laplacian`); each dummy's coefficient goes into its
 /// boundary particle's column (section 2.3). `outlet_zero_from`: outlet particles at or
 /// beyond this x are Dirichlet (p = 0).

@@ -271,6 +271,13 @@ pub trait SparseSolver: Send + Sync {
     ) -> Result<SolveStats, StepError>;
 }
 
+/// The work structs that hold a solver derive `Debug`.
+impl std::fmt::Debug for dyn SparseSolver {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("device sparse solver")
+    }
+}
+
 /// BiCGStab from the guess in `x` (on the host, or on `ls.device`); not converging is
 /// a [`StepError::SolverFailed`].
 pub fn solve(
