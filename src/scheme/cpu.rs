@@ -7,7 +7,7 @@ use super::positions::{self, StartOfStep};
 use super::predictor::{self, PredictorVectors, ViscousWork};
 use super::pressure::{self, Near, PressureVectors, PressureWork};
 use super::shifting::{self, GhostSet, Ghosts};
-use super::solve::{Choice, SolverState, System};
+use super::solve::{Choice, SolverState, SparseSolver, System};
 use super::time_step::PairFloor;
 use super::{absorption, boundary, free_surface, StepError};
 use crate::diagnostics::wall_distance;
@@ -16,6 +16,7 @@ use crate::neighbours::{self, CellGrid};
 use crate::operators;
 use crate::particles::{Kind, Particles, Periodicity, ReorderScratch};
 use crate::setup;
+use std::sync::Arc;
 
 /// Arrays reused every step, sized by the first steps.
 #[derive(Debug, Default)]
@@ -72,6 +73,17 @@ pub struct CpuBackend {
     work: Workspace,
     /// The state at the last neighbour lists, for [`Backend::pair_distance_floor`].
     pairs: PairFloor,
+}
+
+impl CpuBackend {
+    /// The CPU stages with every sparse solve of the predictor and the pressure stage
+    /// on `device` ([`SparseSolver`]): the GPU backend's host stages.
+    pub fn with_device_solver(device: Arc<dyn SparseSolver>) -> CpuBackend {
+        let mut b = CpuBackend::default();
+        b.work.viscous.device = Some(Arc::clone(&device));
+        b.work.pressure.device = Some(device);
+        b
+    }
 }
 
 impl Backend for CpuBackend {
