@@ -16,12 +16,19 @@
 //!   ([`DeviceSolver`]: the AMG hierarchy with a device W-cycle; Jacobi for the
 //!   viscous system). The matrices, right-hand sides and the kept-preconditioner
 //!   policy are the host's, so both backends share one code path around the solves.
+//! * `correction` (step 4, eqs. 12, 13, [`Correction`]): grad dp with the air term of
+//!   `free_surface::add_air_pressure`, the velocity and pressure update and the
+//!   dummies, on the lists, geometry and x* that `neighbours` left on the device; and
+//!   `max_divergence`'s divergence (eq. 3) of the corrected velocity, still on the
+//!   device (the max over fluid off the surface is taken on the host). With the
+//!   consistent Laplacian (host `neighbours`) both run on the host.
 //!
 //! The state lives on the host between stages (upload and download are the host's), so
 //! checkpoints, frames and resume are the CPU backend's: a checkpoint of either backend
 //! resumes on the other ([`SolverState`] is the host slots'). Each step moves x, y, h, V
-//! up and the lists and geometry down, and each solve its matrix and vectors: a correct
-//! path, not yet a fast one.
+//! up and the lists and geometry down; each solve its matrix and vectors; the
+//! correction u*, v*, p^n, dp, kinds, colours and links up and u, v, p and the
+//! divergence down: a correct path, not yet a fast one.
 //!
 //! # Determinism
 //! On one device and driver every kernel here is deterministic (see [`super`]), and the
@@ -29,17 +36,20 @@
 //! bits. Against the CPU backend the states differ by the solves' tolerance (another
 //! preconditioner, dot products summed in another order) and by round-off elsewhere.
 //!
-//! A device failure inside `neighbours` (a lost device) is not recoverable and panics
-//! with its cause, as [`Gpu`]'s downloads do; inside a solve it is the step's error.
+//! A device failure inside `neighbours`, `correction` or `max_divergence` (a lost
+//! device) is not recoverable and panics with its cause, as [`Gpu`]'s downloads do;
+//! inside a solve it is the step's error.
 
 use super::binning::Binning;
+use super::correct::{Correction, CorrectionInputs};
 use super::lists::Lists;
-use super::operators::{DeviceLists, Operators};
+use super::operators::{DeviceGeometry, DeviceLists, Operators};
 use super::solver::{DeviceSolver, SolveCounts};
 use super::{Gpu, GpuError};
 use crate::config::{Case, Laplacian};
 use crate::linalg::SolveStats;
 use crate::neighbours;
+use crate::particles::Kind;
 use crate::scheme::open_boundary::Transfers;
 use crate::scheme::StepError;
 use crate::scheme::{
@@ -47,6 +57,16 @@ use crate::scheme::{
 };
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
+
+/// What the device `neighbours` stage leaves on the device for the later stages of the
+/// same step: the lists and correction data at x*, and the arrays they were built from.
+struct DeviceNear {
+    lists: DeviceLists,
+    geo: DeviceGeometry,
+    x: wgpu::Buffer,
+    y: wgpu::Buffer,
+    vol: wgpu::Buffer,
+}
 
 /// The GPU backend (see the module doc).
 pub struct GpuBackend {
@@ -56,10 +76,19 @@ pub struct GpuBackend {
     bin: Binning,
     lists: Lists,
     ops: Operators,
-    /// `neighbours` on the device (Schwaiger's Laplacian).
+    correct: Correction,
+    /// `neighbours` (and so `correction` and `max_divergence`) on the device
+    /// (Schwaiger's Laplacian).
     device_neighbours: bool,
+    /// The lists and geometry of this step's device `neighbours`; None until it ran,
+    /// and after anything that changes the host store's order or count.
+    near: Option<DeviceNear>,
+    /// u^{n+1}, v^{n+1} of this step's device `correction`, for `max_divergence`.
+    corrected: Option<[wgpu::Buffer; 2]>,
     /// Neighbour stages run on the device (shared, so a test can see them).
     pub device_neighbour_stages: Arc<AtomicUsize>,
+    /// Correction stages run on the device (shared, so a test can see them).
+    pub device_correction_stages: Arc<AtomicUsize>,
     /// Where the solves ran.
     pub solves: Arc<SolveCounts>,
 }
@@ -75,8 +104,12 @@ impl GpuBackend {
             bin: Binning::new(gpu)?,
             lists: Lists::new(gpu)?,
             ops: Operators::new(gpu)?,
+            correct: Correction::new(gpu)?,
             device_neighbours: case.operators.laplacian == Laplacian::Schwaiger,
+            near: None,
+            corrected: None,
             device_neighbour_stages: Arc::default(),
+            device_correction_stages: Arc::default(),
             solves,
         })
     }
@@ -93,6 +126,12 @@ impl GpuBackend {
             "pressure_increment: the solves of eq. (11) (BiCGStab, the host's AMG hierarchy with a device W-cycle)"
                 .into(),
         );
+        if self.device_neighbours {
+            v.push(
+                "correction: grad dp with the air term, eqs. (12), (13), the dummies".into(),
+            );
+            v.push("max_divergence: the divergence of eq. (3) (its max on the host)".into());
+        }
         v
     }
 
@@ -120,8 +159,72 @@ impl GpuBackend {
         let (row, nbr, pair) = dl.download(gpu);
         s.lists.fill_from_csr(&row, &nbr, &pair);
         *s.geo = geo.download(gpu);
+        self.near = Some(DeviceNear {
+            lists: dl,
+            geo,
+            x,
+            y,
+            vol,
+        });
         self.device_neighbour_stages.fetch_add(1, Ordering::Relaxed);
         Ok(())
+    }
+
+    /// `correction` on the device ([`Correction`]): the CPU's `pressure::correct` and
+    /// `boundary::update_dummies` on this step's device lists and geometry. Up: u*, v*,
+    /// p^n, dp, kinds, colours, links; down: u^{n+1}, v^{n+1}, p^{n+1}.
+    fn correction_on_device(
+        &mut self,
+        s: &mut State<'_>,
+        ctx: &StepContext<'_>,
+        near: &DeviceNear,
+    ) -> Result<(), GpuError> {
+        let gpu = self.gpu;
+        let p = &mut *s.particles;
+        let n = p.len();
+        let dp = self.cpu.pressure_increment_values();
+        let kind = gpu.upload_u32("kind", &Correction::kinds(p));
+        let (colour, link, bdp) = (
+            gpu.upload_f64("colour", &p.colour),
+            gpu.upload_u32("link", &p.link),
+            gpu.upload_f64("dp", &dp[..n]),
+        );
+        let (u, v, pr) = (
+            gpu.upload_f64("u", &p.u),
+            gpu.upload_f64("v", &p.v),
+            gpu.upload_f64("p", &p.p),
+        );
+        let inp = CorrectionInputs {
+            kind: &kind,
+            colour: &colour,
+            link: &link,
+            x: &near.x,
+            y: &near.y,
+            dp: &bdp,
+            dt: ctx.dt,
+            gravity: [ctx.params.gx, ctx.params.gy],
+            period: ctx.period,
+        };
+        let dnear = (&near.lists, &near.vol, &near.geo);
+        self.correct
+            .run(gpu, &self.ops, dnear, &inp, [&u, &v, &pr])?;
+        p.u = gpu.download_f64(&u, n);
+        p.v = gpu.download_f64(&v, n);
+        p.p = gpu.download_f64(&pr, n);
+        // The next solve's initial guess, as `pressure::correct` keeps it.
+        p.dp.copy_from_slice(&dp[..n]);
+        self.corrected = Some([u, v]);
+        self.device_correction_stages.fetch_add(1, Ordering::Relaxed);
+        Ok(())
+    }
+}
+
+impl GpuBackend {
+    /// Drop what the device holds of the last step's lists and velocities: the host
+    /// store changed (or a new step began).
+    fn forget(&mut self) {
+        self.near = None;
+        self.corrected = None;
     }
 }
 
@@ -134,21 +237,25 @@ impl Backend for GpuBackend {
         }
     }
     fn upload(&mut self, s: &mut State<'_>) {
+        self.forget();
         self.cpu.upload(s)
     }
     fn download(&mut self, s: &mut State<'_>) {
         self.cpu.download(s)
     }
     fn resized(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
+        self.forget();
         self.cpu.resized(s, ctx)
     }
     fn reorder(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
+        self.forget();
         self.cpu.reorder(s, ctx)
     }
     fn intermediate_positions(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
         self.cpu.intermediate_positions(s, ctx)
     }
     fn neighbours(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
+        self.forget();
         if !self.device_neighbours {
             return self.cpu.neighbours(s, ctx);
         }
@@ -183,10 +290,31 @@ impl Backend for GpuBackend {
         self.cpu.pressure_increment(s, ctx)
     }
     fn correction(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
-        self.cpu.correction(s, ctx)
+        let Some(near) = self.near.take() else {
+            return self.cpu.correction(s, ctx);
+        };
+        if let Err(e) = self.correction_on_device(s, ctx, &near) {
+            panic!("GPU correction stage failed: {e}");
+        }
+        self.near = Some(near);
     }
+    /// The divergence on the device from `correction`'s u^{n+1}; the max over fluid off
+    /// the surface on the host, as the CPU backend takes it.
     fn max_divergence(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) -> f64 {
-        self.cpu.max_divergence(s, ctx)
+        let (Some(near), Some([u, v])) = (&self.near, &self.corrected) else {
+            return self.cpu.max_divergence(s, ctx);
+        };
+        let gpu = self.gpu;
+        let p = &*s.particles;
+        let div = self
+            .ops
+            .divergence(gpu, &near.lists, &near.vol, &near.geo, [u, v])
+            .unwrap_or_else(|e| panic!("GPU divergence failed: {e}"));
+        let div = gpu.download_f64(&div, p.len());
+        (0..p.len())
+            .filter(|&i| p.kind[i] == Kind::Fluid && !p.is_free_surface(i))
+            .map(|i| div[i].abs())
+            .fold(0.0, f64::max)
     }
     fn final_positions(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
         self.cpu.final_positions(s, ctx)

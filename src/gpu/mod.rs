@@ -36,14 +36,17 @@
 //!
 //! * [`solver`]: the step's sparse solves on the device, behind the scheme's
 //!   `SparseSolver` hook.
-//! * [`backend::GpuBackend`]: the backend of `--backend gpu`, `neighbours` and every
-//!   sparse solve on the device, the other stages on the host through the CPU backend;
+//! * [`correct`]: the correction stage (eqs. 12, 13, the air term and the dummies).
+//! * [`backend::GpuBackend`]: the backend of `--backend gpu`, `neighbours`, every
+//!   sparse solve, `correction` and `max_divergence`'s divergence on the device, the
+//!   other stages on the host through the CPU backend;
 //!   [`STAGES`] lists each stage and what it still needs.
 
 pub mod amg;
 pub mod assembly;
 pub mod backend;
 pub mod binning;
+pub mod correct;
 pub mod krylov;
 pub mod lists;
 pub mod operators;
@@ -52,6 +55,8 @@ pub mod solver;
 mod tests;
 #[cfg(test)]
 mod tests_backend;
+#[cfg(test)]
+mod tests_correct;
 #[cfg(test)]
 mod tests_stages;
 
@@ -505,13 +510,13 @@ pub const STAGES: &[(&str, &str, &str)] = &[
     ),
     (
         "correction",
-        "",
-        "eqs. (12), (13) and the dummies (the gradient kernel is done)",
+        "grad dp with the air term, eqs. (12), (13) and the dummies, on the lists and geometry of the device neighbours stage (correct.rs)",
+        "keeping u, v, p on the device between stages (uploaded and downloaded each step now)",
     ),
     (
         "max_divergence",
-        "",
-        "the max reduction over fluid off the surface (the divergence kernel is done)",
+        "the divergence (eq. 3) of the corrected velocity on the device",
+        "the max reduction over fluid off the surface (on the host now)",
     ),
     ("final_positions", "", "eq. (14)"),
     ("shifting", "", "ghosts and eqs. (32)-(36)"),

@@ -6,7 +6,8 @@
 //! # The bound
 //! The two backends differ where the GPU backend runs on the device: the neighbour
 //! lists and correction matrices (the CPU's to round-off, bit-identical on lavapipe:
-//! `tests.rs`), and the sparse solves, which the device runs with another form of the
+//! `tests.rs`), the correction stage (round-off: `tests_correct.rs`), and the sparse
+//! solves, which the device runs with another form of the
 //! preconditioner (the AMG W-cycle with l1-Jacobi smoothing, Jacobi for the viscous
 //! system). Each backend's solve stops with a true relative residual below the
 //! tolerance `tol`, so each answer is within cond(A) tol |x| of the exact one and the
@@ -69,6 +70,7 @@ fn agree(test: &str, make: impl Fn() -> Simulation, check_at: &[usize]) -> f64 {
     let backend = GpuBackend::new(gpu, &dev.case).unwrap();
     let solves = backend.solves.clone();
     let neighbours = backend.device_neighbour_stages.clone();
+    let corrections = backend.device_correction_stages.clone();
     dev.set_backend(Box::new(backend));
     let info = dev.backend_info();
     assert_eq!(info.name, "gpu");
@@ -135,6 +137,8 @@ fn agree(test: &str, make: impl Fn() -> Simulation, check_at: &[usize]) -> f64 {
     // Every step's three solves (u, v, p) ran on the device, and the pressure with AMG.
     assert_eq!(host, 0, "{test}: no solve on the host");
     assert!(amg >= last && jacobi >= 2 * last, "{test}: {amg} {jacobi}");
+    // Every step's correction ran on the device (Schwaiger's Laplacian in all three).
+    assert_eq!(corrections.load(std::sync::atomic::Ordering::Relaxed), last);
     worst
 }
 

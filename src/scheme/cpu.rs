@@ -84,6 +84,13 @@ impl CpuBackend {
         b.work.pressure.device = Some(device);
         b
     }
+
+    /// The pressure increment dp of the last [`Backend::pressure_increment`] (eq. 11),
+    /// which [`Backend::correction`] applies: read by the GPU backend, whose correction
+    /// stage runs on the device.
+    pub fn pressure_increment_values(&self) -> &[f64] {
+        &self.work.dp
+    }
 }
 
 impl Backend for CpuBackend {
