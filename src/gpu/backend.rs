@@ -127,9 +127,7 @@ impl GpuBackend {
                 .into(),
         );
         if self.device_neighbours {
-            v.push(
-                "correction: grad dp with the air term, eqs. (12), (13), the dummies".into(),
-            );
+            v.push("correction: grad dp with the air term, eqs. (12), (13), the dummies".into());
             v.push("max_divergence: the divergence of eq. (3) (its max on the host)".into());
         }
         v
@@ -214,7 +212,8 @@ impl GpuBackend {
         // The next solve's initial guess, as `pressure::correct` keeps it.
         p.dp.copy_from_slice(&dp[..n]);
         self.corrected = Some([u, v]);
-        self.device_correction_stages.fetch_add(1, Ordering::Relaxed);
+        self.device_correction_stages
+            .fetch_add(1, Ordering::Relaxed);
         Ok(())
     }
 }

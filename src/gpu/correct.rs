@@ -98,8 +98,16 @@ impl Correction {
             n,
         )?;
         let per = inp.period;
-        let lx = if per.periodic_x { per.xmax - per.xmin } else { 0.0 };
-        let ly = if per.periodic_y { per.ymax - per.ymin } else { 0.0 };
+        let lx = if per.periodic_x {
+            per.xmax - per.xmin
+        } else {
+            0.0
+        };
+        let ly = if per.periodic_y {
+            per.ymax - per.ymin
+        } else {
+            0.0
+        };
         let params = gpu.upload_f64("dummy params", &[inp.gravity[0], inp.gravity[1], lx, ly]);
         gpu.run(
             &self.dummies,

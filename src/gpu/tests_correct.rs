@@ -123,7 +123,9 @@ fn correction_matches_the_cpu() {
     p.u = (0..n).map(|i| field(x[i], y[i])).collect();
     p.v = (0..n).map(|i| field(y[i], 1.0 - x[i])).collect();
     p.p = (0..n).map(|i| field(1.0 - y[i], x[i])).collect();
-    let dp: Vec<f64> = (0..n).map(|i| 0.1 * field(x[i] + 0.2, 0.8 * y[i])).collect();
+    let dp: Vec<f64> = (0..n)
+        .map(|i| 0.1 * field(x[i] + 0.2, 0.8 * y[i]))
+        .collect();
     let dt = 0.013;
     let gravity = [0.3, -1.0];
     let mut period = Periodicity::none();
@@ -210,7 +212,10 @@ fn correction_matches_the_cpu() {
                 branches[0] += 1;
                 Some((0.0, 0.0))
             } else if lmin < CUT_SUPPORT {
-                assert!((lmin - CUT_SUPPORT).abs() > 1e-9, "row {i} at the threshold");
+                assert!(
+                    (lmin - CUT_SUPPORT).abs() > 1e-9,
+                    "row {i} at the threshold"
+                );
                 branches[1] += 1;
                 estimate_bound(&pa, &dp, i)
             } else {
@@ -257,9 +262,7 @@ fn correction_matches_the_cpu() {
                     + gravity[0].abs() * 2.0 * gamma(2) * (rx.abs() + wrap)
                     + 2.0
                         * gamma(3)
-                        * (cpu.p[b].abs()
-                            + (gravity[0] * ddx).abs()
-                            + (gravity[1] * ddy).abs());
+                        * (cpu.p[b].abs() + (gravity[0] * ddx).abs() + (gravity[1] * ddy).abs());
             }
             Kind::InletDummy => b_p[i] = b_p[b],
             _ => {}
@@ -280,7 +283,10 @@ fn correction_matches_the_cpu() {
         kinds(Kind::InletDummy),
         kinds(Kind::Outlet)
     );
-    assert!(branches.iter().all(|&b| b > 0), "every branch runs: {branches:?}");
+    assert!(
+        branches.iter().all(|&b| b > 0),
+        "every branch runs: {branches:?}"
+    );
     assert!(crossing > 0 && kinds(Kind::InletDummy) > 0 && kinds(Kind::Outlet) > 0);
     check("u", &du, &cpu.u, &b_u);
     check("v", &dv, &cpu.v, &b_v);
