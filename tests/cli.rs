@@ -904,12 +904,14 @@ fn backend_choice_is_logged_or_refused() {
                 "{p}"
             );
             let stages = p["device_stages"].as_array().unwrap();
-            assert!(
-                stages
-                    .iter()
-                    .any(|s| s.as_str().unwrap().starts_with("pressure_increment")),
-                "{p}"
-            );
+            for stage in ["neighbours", "pressure_increment", "correction"] {
+                assert!(
+                    stages
+                        .iter()
+                        .any(|s| s.as_str().unwrap().starts_with(stage)),
+                    "{stage}: {p}"
+                );
+            }
             continue;
         }
         assert_exit(&o, 2);

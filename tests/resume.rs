@@ -717,3 +717,62 @@ fn resume_across_backends_both_ways() {
         fs::remove_dir_all(&dir).unwrap();
     }
 }
+
+/// On the GPU backend alone a resume is bit-identical (`src/gpu/mod.rs`, Determinism:
+/// every kernel sums in a fixed order, so one device and driver give the same bits):
+/// the tiny tank run to t = 1 on the GPU, and run to t = 0.5 on the GPU then resumed to
+/// t = 1 on the GPU, write the same step log byte for byte (every step's dt, solver
+/// iterations and residuals, max div and speed in full precision) and the same final
+/// state in their last checkpoints (particle store, time, kept preconditioners).
+#[test]
+fn gpu_resume_is_bit_identical() {
+    if !gpu_or_skip("gpu_resume_is_bit_identical") {
+        return;
+    }
+    let dir = temp_dir("gpu-resume");
+    let full = case_file(&dir, "tiny.toml", &tiny());
+    let short = case_file(
+        &dir,
+        "short.toml",
+        &tiny().replace("t_end = 1.0", "t_end = 0.5"),
+    );
+    let (a, b) = (dir.join("full"), dir.join("resumed"));
+    let gpu = ["-q", "--backend", "gpu"];
+    let run = |case: &Path, out: &Path| {
+        let mut args = vec!["run", arg(case), "--out", arg(out)];
+        args.extend(gpu);
+        assert_exit(&isph(&args), 0);
+    };
+    run(&full, &a);
+    run(&short, &b);
+    assert!(rows(&b) < 77);
+    let resolved = b.join("case.resolved.toml");
+    let text = fs::read_to_string(&resolved).unwrap();
+    fs::write(&resolved, text.replace("t_end = 0.5", "t_end = 1.0")).unwrap();
+    let mut args = vec!["run", "--resume", arg(&b)];
+    args.extend(gpu);
+    assert_exit(&isph(&args), 0);
+    assert_eq!(
+        summary_without_wall_clock(&b)["provenance"]["backend"],
+        "gpu"
+    );
+    assert_eq!(
+        fs::read_to_string(b.join("steps.csv")).unwrap(),
+        fs::read_to_string(a.join("steps.csv")).unwrap()
+    );
+    let last = |out: &Path| checkpoint::read(&out.join("checkpoints/step-00000077.ckpt")).unwrap();
+    let (sa, sb) = (last(&a), last(&b));
+    assert_eq!(
+        (sa.step, sa.t, sa.initial_dt),
+        (sb.step, sb.t, sb.initial_dt)
+    );
+    assert!(
+        sa.particles == sb.particles,
+        "the final particle stores differ"
+    );
+    assert!(
+        sa.solver == sb.solver,
+        "the kept preconditioners' states differ"
+    );
+    fs::remove_dir_all(&dir).unwrap();
+}

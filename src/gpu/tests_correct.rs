@@ -10,16 +10,16 @@
 //! rows without an air term. The dummies' minimum image crosses a period in x.
 //!
 //! # The bound (Higham's gamma(n), as in `tests.rs`; two backends: twice one's error)
-//! * grad dp before the air term: `gradient_matches_the_cpu`'s 2 gamma(K + 6) (|g11| S_x
-//!   + |g12| S_y).
+//! * grad dp before the air term: `gradient_matches_the_cpu`'s bound,
+//!   2 gamma(K + 6) (|g11| S_x + |g12| S_y).
 //! * a = sum F V x: 2 gamma(K + 2) sum |F V x| per component; b = G a: |G| da +
 //!   2 gamma(2) |G||a|.
 //! * the linear estimate p_a (first order): the computed coefficients solve
-//!   (A + E) c = r + dr with |E| <= gamma(K + 3) A_abs (assembly, 3 roundings a term)
-//!   + gamma(9) |L||U| (LU with partial pivoting and the two triangular solves, Higham
-//!   thm. 9.4) and |dr| <= gamma(K + 3) r_abs, so |dc|_inf <= |A^-1|_inf ((gamma(K + 3)
-//!   |A_abs|_inf + gamma(9) ||L||U||_inf) |c|_inf + gamma(K + 3) |r_abs|_inf), twice
-//!   that between the backends.
+//!   (A + E) c = r + dr with |E| <= gamma(K + 3) A_abs (assembly, 3 roundings a
+//!   term) plus gamma(9) |L||U| (LU with partial pivoting and the two triangular
+//!   solves, Higham thm. 9.4) and |dr| <= gamma(K + 3) r_abs, so |dc|_inf <=
+//!   |A^-1|_inf ((gamma(K + 3) |A_abs|_inf + gamma(9) ||L||U||_inf) |c|_inf +
+//!   gamma(K + 3) |r_abs|_inf), twice that between the backends.
 //! * the term (f_i - p_a) b: |f_i - p_a| db + |b| dp_a + 2 gamma(2) |term|; the sum
 //!   grad + term: one more rounding, 2 gamma(1) |sum|.
 //! * u^{n+1} = u* - dt grad: dt d(grad) + 2 gamma(2) (|u*| + |dt grad|); p^n + dp: one
