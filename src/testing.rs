@@ -224,3 +224,111 @@ y = [{y0:?}, {y1:?}]
         text + "[free_surface]\nenabled = false\n"
     }
 }
+
+/// The wave-absorption channel (issue 11; `scheme::absorption`): still water 1 deep in a
+/// channel `length` long (inlet at rest on the left with a fixed level, outlet on the
+/// right, bed, free surface, g = 1, Re = 1000), absorption layers `inlet_layer` and
+/// `outlet_layer` long (0: none; `outlet_keys` is appended inside the outlet's
+/// absorption table, e.g. `, velocity = false`), spacing `dx`, to `t_end`. Lay the
+/// pulse with [`long_wave_pulse`].
+pub fn wave_channel(
+    length: f64,
+    dx: f64,
+    layers: [f64; 2],
+    outlet_keys: &str,
+    t_end: f64,
+) -> String {
+    let [lin, lout] = layers;
+    format!(
+        r#"name = "wave-channel"
+[domain]
+x = [0.0, {length:?}]
+y = [0.0, 1.5]
+left = "inlet"
+right = "outlet"
+bottom = "wall"
+top = "open"
+[[fluid]]
+x = [0.0, {length:?}]
+y = [0.0, 1.0]
+[physics]
+re = 1000.0
+gravity = [0.0, -1.0]
+initial_pressure = "hydrostatic"
+reference_velocity = 1.0
+[resolution]
+dx = {dx:?}
+[time]
+t_end = {t_end:?}
+[inlet]
+velocity = 0.0
+moving_level = false
+absorption = {{ length = {lin:?} }}
+[outlet]
+absorption = {{ length = {lout:?}{outlet_keys} }}
+"#
+    )
+}
+
+/// A right-going long-wave pulse on still water of depth 1 (g = 1) laid out in `p`: the
+/// elevation eta(x) = `amplitude` exp(-((x - `centre`) / `width`)^2), made by stretching
+/// each fluid column by 1 + eta (as the standing wave's `surface_wave` does), the
+/// pressure hydrostatic under the stretched top row (`top`, the still top row's y), and
+/// the velocity u = eta sqrt(g / d) of a long wave moving right (linear shallow water).
+pub fn long_wave_pulse(
+    p: &mut crate::particles::Particles,
+    top: f64,
+    [amplitude, width, centre]: [f64; 3],
+) {
+    for i in 0..p.len() {
+        if p.kind[i] != crate::particles::Kind::Fluid {
+            continue;
+        }
+        let eta = amplitude * (-((p.x[i] - centre) / width).powi(2)).exp();
+        let stretch = 1.0 + eta;
+        p.y[i] *= stretch;
+        p.p[i] = top * stretch - p.y[i];
+        p.u[i] = eta;
+    }
+}
+
+/// Runs the [`wave_channel`] `case` with the [`long_wave_pulse`] `pulse` to its t_end and
+/// returns the surface elevation at each of `probes` (`diagnostics::surface`, less the
+/// still surface that the unperturbed channel gives there) at t = 0, `every`, 2 `every`,
+/// ...: `out[k][j]` at time k `every` and probe j, interpolated linearly between the
+/// steps on either side, so that runs with other step sequences compare at the same
+/// instants.
+pub fn wave_channel_series(
+    case: crate::config::Case,
+    pulse: [f64; 3],
+    probes: &[f64],
+    every: f64,
+) -> Vec<Vec<f64>> {
+    use crate::diagnostics::surface::surface_heights;
+    use crate::scheme::{Order, Simulation};
+    let dx = case.resolution.dx;
+    let t_end = case.time.t_end;
+    let mut p = crate::setup::build(&case);
+    let still = surface_heights(&p, &crate::setup::periodicity(&case), probes);
+    long_wave_pulse(&mut p, 1.0 - 0.5 * dx, pulse);
+    let mut sim = Simulation::from_state(case, p, 0.0, 0, 0.0);
+    sim.refresh_neighbours(Order::Reorder);
+    sim.detect_free_surface();
+    sim.initial_dt = sim.time_step();
+    let eta = |sim: &Simulation| -> Vec<f64> {
+        let h = surface_heights(&sim.particles, &sim.period, probes);
+        h.iter().zip(&still).map(|(h, s)| h - s).collect()
+    };
+    let mut out = vec![eta(&sim)];
+    let (mut t0, mut e0) = (sim.t, out[0].clone());
+    while sim.t < t_end {
+        sim.advance().expect("the wave channel runs");
+        let e1 = eta(&sim);
+        while (out.len() as f64) * every <= sim.t.min(t_end) {
+            let w = (out.len() as f64 * every - t0) / (sim.t - t0);
+            out.push(e0.iter().zip(&e1).map(|(a, b)| a + (b - a) * w).collect());
+        }
+        (t0, e0) = (sim.t, e1);
+    }
+    out
+}

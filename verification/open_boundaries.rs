@@ -124,8 +124,10 @@ fn still_channel(tables: &str) -> String {
 }
 
 /// The absorption layers of a case (section 2.7): after the inlet line x = 0 inward
-/// (+x), before the outlet line x = 4 inward (-x), lengths and mu = 3.5 as given, the
-/// outlet level the top particle row (0.95 at dx = 0.1 and depth 1); length 0 is no layer.
+/// (+x), before the outlet line x = 4 inward (-x), lengths and mu = 3.5 as given, ref.
+/// [40]'s weight and the outlet's velocity relaxation by default, the outlet level the
+/// top particle row (0.95 at dx = 0.1 and depth 1); length 0 is no layer; the paper's
+/// printed weight and elevation-only outlet on request.
 #[test]
 fn absorption_layers_are_read_from_the_case() {
     use isph::scheme::absorption::Layer;
@@ -137,17 +139,25 @@ fn absorption_layers_are_read_from_the_case() {
         length: 1.0,
         inward: 1.0,
         exponent: 3.5,
+        shape: isph::config::AbsorptionWeight::Fuhrman,
     };
     assert_eq!(sim.open.inlet_layer, Some(inlet));
+    assert!(sim.open.outlet_layer_velocity);
     let (outlet, level) = sim.open.outlet_layer.unwrap();
     let want = Layer {
         line: 4.0,
         length: 0.5,
         inward: -1.0,
         exponent: 3.5,
+        ..inlet
     };
     assert_eq!(outlet, want);
     assert!((level - 0.95).abs() < 1e-12, "{level}");
+    let printed = tables.replace("0.5 }", "0.5, weight = \"as-printed\", velocity = false }");
+    let sim = Simulation::new(parse_case(&still_channel(&printed), "c.toml").unwrap());
+    let (outlet, _) = sim.open.outlet_layer.unwrap();
+    assert_eq!(outlet.shape, isph::config::AbsorptionWeight::AsPrinted);
+    assert!(!sim.open.outlet_layer_velocity);
     let zero = tables.replace("1.0 }", "0.0 }").replace("0.5 }", "0.0 }");
     let sim = Simulation::new(parse_case(&still_channel(&zero), "c.toml").unwrap());
     assert!(sim.open.inlet_layer.is_none() && sim.open.outlet_layer.is_none());
@@ -177,11 +187,15 @@ fn absorption_layers_of_length_zero_change_nothing() {
 /// free-surface particles within 0.1 of the outlet line (gamma >= 1 - 1.5e-3 for a
 /// layer 0.5 long) lie within 1e-3 dx of the outlet level: what a step moves them by
 /// (under dx) times 1 - gamma. (Still water left at rest stays at rest to round-off
-/// since the open boundaries' bed is wet, fastest speed 3e-6: nothing to absorb.)
+/// since the open boundaries' bed is wet, fastest speed 3e-6: nothing to absorb.) The
+/// bounds are the printed weight's, which is near 1 next to the boundary line, so the
+/// layers take it (`weight = "as-printed"`); the default's action in the step is
+/// `a_long_wave_is_absorbed_by_the_outlet_layer`'s.
 #[test]
 fn absorption_layers_act_in_the_step() {
-    let tables = "[inlet]\nvelocity = 0.0\nabsorption = { length = 1.0 }\n\
-                  [outlet]\nabsorption = { length = 0.5 }\n";
+    let tables =
+        "[inlet]\nvelocity = 0.0\nabsorption = { length = 1.0, weight = \"as-printed\" }\n\
+                  [outlet]\nabsorption = { length = 0.5, weight = \"as-printed\" }\n";
     let mut sim = Simulation::new(parse_case(&still_channel(tables), "c.toml").unwrap());
     let p = &mut sim.particles;
     for i in 0..p.len() {
@@ -570,6 +584,10 @@ fn bore_depth(u: f64, h0: f64, g: f64) -> f64 {
 /// depth behind the layer lags it). The run recycles from t = 1.8 on; the reserve is 15
 /// columns because nothing comes back from the outlet until the flow reaches its
 /// buffer's end, and the inlet feeds about 100 particles a time unit.
+/// The outlet layer relaxes the elevation only (`velocity = false`): its velocity target
+/// is the inlet's stream, which a channel started from rest has not yet carried to the
+/// outlet (with it, the still water in the layer is dragged toward U ahead of the bore
+/// and dt collapses through the shifting limit before t = 2).
 #[test]
 fn an_inlet_stream_into_still_water_raises_the_inlet_level_behind_the_bore() {
     let (h0, g, dx): (f64, f64, f64) = (1.0, 1.0, 0.05);
@@ -578,7 +596,7 @@ fn an_inlet_stream_into_still_water_raises_the_inlet_level_behind_the_bore() {
     assert!((bore_depth(u, h0, g) - (h0 + rise)).abs() < 1e-12);
     let tables = format!(
         "[inlet]\nvelocity = {u:?}\nreserve_columns = 15\nabsorption = {{ length = 0.5 }}\n\
-         [outlet]\nabsorption = {{ length = 0.5 }}\n"
+         [outlet]\nabsorption = {{ length = 0.5, velocity = false }}\n"
     );
     let text = isph::testing::open_channel(3.0, false, &tables);
     let mut case = parse_case(&text, "c.toml").unwrap();
@@ -601,4 +619,58 @@ fn an_inlet_stream_into_still_water_raises_the_inlet_level_behind_the_bore() {
         }
     }
     assert!(sim.transfers.recycled > 0, "recycling ran");
+}
+
+/// Issue 11, Done when: a wave made inside the domain is absorbed, the reflected
+/// amplitude below 10% of the incident. A right-going long-wave pulse (amplitude 0.05 of
+/// the depth 1, Gaussian half-width 1.5, centre x = 5; `testing::long_wave_pulse`) in the
+/// wave channel 16 long at dx = 0.1 with an outlet layer 6 long (x in [10, 16]); the
+/// reflection is the largest difference of the elevation at x = 8 from the same pulse's
+/// in a channel 24 long (its layer starts at x = 18: the pulse's 3-half-width front gets
+/// there at t = 8.5 and anything sent back from it reaches x = 8 after t = 16), over
+/// t in [0, 16], divided by the incident crest at x = 8 in the long channel.
+///
+/// Tolerances: the issue's 10%, on a noise floor of 0.4% (channels 40 and 39 long
+/// differ by that much). Measured (`cargo run --release --example wave_absorption --
+/// 0.1 16 0 6 0.05 1.5 5 16`, and with L = 24 for the reference): ref. [40]'s weight
+/// with the velocity relaxed too (the default) 3.4%; eqs. (27)-(29) as printed with the
+/// elevation only (the paper's outlet layer), 68%, which the test also checks (> 50%)
+/// so that it fails if the default falls back to it.
+#[test]
+fn a_long_wave_is_absorbed_by_the_outlet_layer() {
+    use isph::testing::{wave_channel, wave_channel_series};
+    let (pulse, probe, every, t_end) = ([0.05, 1.5, 5.0], [8.0], 0.25, 16.0);
+    let run = |length: f64, keys: &str| -> Vec<f64> {
+        let case = parse_case(
+            &wave_channel(length, 0.1, [0.0, 6.0], keys, t_end),
+            "w.toml",
+        );
+        let series = wave_channel_series(case.unwrap(), pulse, &probe, every);
+        series.iter().map(|e| e[0]).collect()
+    };
+    let incident = run(24.0, "");
+    let crest = incident.iter().copied().fold(f64::MIN, f64::max);
+    assert!(crest > 0.04, "the pulse reaches x = 8: crest {crest}");
+    let reflection = |run: &[f64]| {
+        assert_eq!(run.len(), incident.len());
+        let d = run.iter().zip(&incident).map(|(a, b)| (a - b).abs());
+        d.fold(0.0, f64::max) / crest
+    };
+    let absorbed = reflection(&run(16.0, ""));
+    assert!(
+        absorbed < 0.10,
+        "reflected {:.1}% of the incident",
+        100.0 * absorbed
+    );
+    let printed = reflection(&run(16.0, ", weight = \"as-printed\", velocity = false"));
+    assert!(
+        printed > 0.5,
+        "the printed layer reflected {:.1}%",
+        100.0 * printed
+    );
+    eprintln!(
+        "outlet layer reflection: {:.1}% (default), {:.1}% (as printed)",
+        100.0 * absorbed,
+        100.0 * printed
+    );
 }

@@ -139,10 +139,9 @@ pub struct BlasiusInlet {
 
 /// A wave absorption layer (paper section 2.7, after Mayer et al. 1998): over `length`
 /// from the open boundary line into the domain, a value phi is relaxed each step to
-/// phi (1 - gamma) + gamma phi_target (eqs. 27, 29) with the weight
-/// gamma = 1 - (exp(x_r^mu) - 1) / (exp(1) - 1) (eq. 28), x_r the distance from the
-/// boundary line over `length`: gamma = 1 on the line, 0 at the layer's inner end
-/// (`scheme::absorption` says why this reading of eq. 28). `length = 0` is no layer.
+/// phi (1 - gamma) + gamma phi_target (eqs. 27, 29), gamma = 1 on the boundary line and 0
+/// at the layer's inner end, shaped by eq. (28) as `weight` says (`scheme::absorption`
+/// has both readings and the measured reflections). `length = 0` is no layer.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Absorption {
@@ -152,6 +151,34 @@ pub struct Absorption {
     /// & Bingham 2006, the paper's ref. [40]).
     #[serde(default = "default_absorption_exponent")]
     pub exponent: f64,
+    /// Which end of the layer eq. (28)'s x_r counts from.
+    #[serde(default)]
+    pub weight: AbsorptionWeight,
+    /// Outlet layer only: relax the velocity toward the inlet profile at the same
+    /// elevation as well as the free-surface level, as Mayer et al. (1998, the paper's
+    /// ref. [39]) relax every field; `false` is the paper's outlet layer (section 2.7:
+    /// "solely applied to the free-surface level"), which reflects a long wave by
+    /// about 40% (`scheme::absorption`). The inlet layer always relaxes the velocity
+    /// (eq. 27) and nothing else.
+    #[serde(default = "default_true")]
+    pub velocity: bool,
+}
+
+/// The shape of an absorption layer's weight, eq. (28).
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum AbsorptionWeight {
+    /// The paper's ref. [40] (Fuhrman, Madsen & Bingham 2006): eq. (28)'s function is
+    /// the weight of the computed value, x_r = 0 at the layer's inner end, so that the
+    /// target's weight gamma rises from 0 with zero slope where the layer meets the
+    /// flow and steeply only near the boundary line.
+    #[default]
+    Fuhrman,
+    /// Eqs. (27)-(28) as printed, with x_r counted from the boundary line (the only
+    /// reading of the printed x_r in which the boundary gets the target): gamma is near
+    /// 1 over most of the layer and falls steeply, with slope -5.5 / length, at its
+    /// inner end, which reflects a long wave by about 70%.
+    AsPrinted,
 }
 
 pub fn default_absorption_exponent() -> f64 {

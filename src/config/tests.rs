@@ -912,3 +912,33 @@ fn zone_and_body_rules() {
     let e = zoned(OPEN, &format!("{z}{}", body([0.7, 1.0]))).unwrap_err();
     assert!(e.allowed.contains("clear of the finer zones"), "{e}");
 }
+
+/// The absorption layers' keys (`schema::Absorption`): ref. [40]'s weight and the
+/// outlet's velocity relaxation by default, the printed reading on request, and an inlet
+/// layer that would relax nothing (velocity = false) is an error at its key.
+#[test]
+fn absorption_keys_default_to_the_absorbing_layer_and_the_inlet_needs_its_velocity() {
+    let text = |inlet: &str, outlet: &str| {
+        crate::testing::open_channel(
+            2.0,
+            false,
+            &format!(
+                "[inlet]\nvelocity = 0.0\nabsorption = {{ length = 0.5{inlet} }}\n\
+                 [outlet]\nabsorption = {{ length = 0.5{outlet} }}\n"
+            ),
+        )
+    };
+    let c = parse_case(&text("", ""), "c.toml").unwrap();
+    let a = c.outlet.absorption.unwrap();
+    assert_eq!((a.weight, a.velocity), (AbsorptionWeight::Fuhrman, true));
+    let c = parse_case(
+        &text("", ", weight = \"as-printed\", velocity = false"),
+        "c.toml",
+    )
+    .unwrap();
+    let a = c.outlet.absorption.unwrap();
+    assert_eq!((a.weight, a.velocity), (AbsorptionWeight::AsPrinted, false));
+    let e = parse_case(&text(", velocity = false", ""), "c.toml").unwrap_err();
+    assert_eq!(e.key, "inlet.absorption.velocity");
+    assert!(e.allowed.contains("for the outlet layer"), "{e}");
+}

@@ -663,6 +663,13 @@ impl Checker<'_, '_> {
             }
             if let Some(a) = &inlet.absorption {
                 self.absorption(a, "inlet.absorption")?;
+                self.ensure(
+                    a.velocity,
+                    "inlet.absorption.velocity",
+                    "false".into(),
+                    "the inlet layer relaxes the velocity and nothing else (eq. 27); \
+                     velocity = false is for the outlet layer",
+                )?;
             }
         }
         let o = &self.case.outlet;

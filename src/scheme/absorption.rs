@@ -10,22 +10,38 @@
 //!
 //! The paper prints x_r = (x - x_start) / (x_start - x_end), which is <= 0 across the
 //! layer whichever end is its start, so that x_r^3.5 is not real: the sign is a misprint.
-//! Read here: x_r = |x - x_b| / L, the distance from the open boundary line x_b (inlet or
-//! outlet line) over the layer length L, so gamma = 1 on the boundary line (the value
-//! there is the target: the inlet's own velocity, the outlet's fixed level) and falls
-//! monotonically to 0 at the layer's inner end. The other assignment of the ends
-//! (gamma = 1 at the inner end) would impose the target fully where the layer meets the
-//! flow and not at all at the boundary, the opposite of absorbing. Like Mayer et al. and
-//! the paper, the relaxation is per step, so its strength per unit time depends on dt.
+//! Two readings put the target on the boundary line (gamma = 1 there, 0 at the inner
+//! end; the other assignment of the ends would impose the target where the layer meets
+//! the flow and not at the boundary, the opposite of absorbing):
 //!
-//! What this reading gives: gamma stays near 1 over most of the layer (0.946 at its
-//! middle) and falls steeply near the inner end (d gamma / d x_r = -mu e / (e - 1) =
-//! -5.5 there). The paper's ref. [40] (Fuhrman, Madsen & Bingham 2006) uses the same
-//! function as the weight of the *computed* value, with x_r = 0 at the inner end, so
-//! that the target's weight 1 - gamma rises smoothly from 0 at the inner end and
-//! steeply to 1 at the boundary: the mirror image. That would need a second misprint
-//! (gamma and 1 - gamma swapped in eq. 27); the equations as printed are implemented.
+//! - **as printed** (`AbsorptionWeight::AsPrinted`): eq. (28)'s gamma is the target's
+//!   weight and x_r = |x - x_b| / L counts from the boundary line x_b. gamma stays near 1
+//!   over most of the layer (0.946 at its middle) and falls steeply at the inner end
+//!   (d gamma / d x_r = -mu e / (e - 1) = -5.5 there): the layer starts abruptly.
+//! - **ref. [40]'s** (`AbsorptionWeight::Fuhrman`, the default): Fuhrman, Madsen &
+//!   Bingham (2006), the paper's source of eq. (28), and Jacobsen, Fuhrman & Fredsoe
+//!   (2012, waves2Foam) use the function as the weight of the *computed* value with
+//!   x_r = 0 at the inner end, so the target's weight is
+//!   gamma = (exp(x_r^mu) - 1) / (exp(1) - 1), x_r = 1 - |x - x_b| / L: it rises from 0
+//!   with zero slope where the layer meets the flow (0.054 at the middle) and steeply
+//!   only near the boundary.
+//!
+//! Measured (`examples/wave_absorption.rs`; a long-wave pulse, amplitude 0.05 of the
+//! depth 1, Gaussian half-width 1.5, moving right in a channel 16 long at dx = 0.1 into
+//! an outlet layer 6 long; the reflection is the largest difference of the elevation at
+//! x = 8 from that of the same pulse in a channel 40 long, whose outlet it does not reach
+//! in the time, over the incident crest there; the difference between channels 40 and
+//! 39 long, the noise floor, is 0.4%): as printed, elevation only (the paper's outlet
+//! layer) 68%; as printed with the velocity relaxed too 40%; ref. [40]'s, elevation
+//! only 37%; **ref. [40]'s with the velocity relaxed too 3.4%** (the default; a layer 3
+//! long gives 9%). An abrupt start reflects, and so does holding the elevation while the
+//! water under it keeps its speed: a level held fixed is an open end, which sends the
+//! wave back inverted. Mayer et al. (1998, the paper's ref. [39]) relax every field;
+//! `Absorption::velocity` adds the velocity to the outlet layer, toward the inlet's
+//! profile at the same elevation. Like Mayer et al. and the paper, the relaxation is per
+//! step, so its strength per unit time depends on dt.
 
+use crate::config::AbsorptionWeight;
 use crate::particles::{Kind, Particles};
 
 /// The relaxation weight gamma of eq. (28) at x_r in [0, 1] (1 at 0, 0 at 1, falling
@@ -38,22 +54,32 @@ pub fn weight(xr: f64, mu: f64) -> f64 {
 }
 
 /// One layer: from the boundary line `line` over `length` in the direction `inward`
-/// (+1 after the inlet, -1 before the outlet), with the exponent mu of eq. (28).
+/// (+1 after the inlet, -1 before the outlet), with the exponent mu of eq. (28) and its
+/// reading `shape`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Layer {
     pub line: f64,
     pub length: f64,
     pub inward: f64,
     pub exponent: f64,
+    pub shape: AbsorptionWeight,
 }
 
 impl Layer {
-    /// gamma at x (0 outside the layer, and everywhere for a layer of length 0).
+    /// The target's weight gamma at x: 1 on the boundary line, 0 at the inner end and
+    /// outside the layer (and everywhere for a layer of length 0).
     pub fn gamma(&self, x: f64) -> f64 {
         if self.length <= 0.0 {
             return 0.0;
         }
-        weight((x - self.line) * self.inward / self.length, self.exponent)
+        let s = (x - self.line) * self.inward / self.length;
+        match self.shape {
+            AbsorptionWeight::AsPrinted => weight(s, self.exponent),
+            AbsorptionWeight::Fuhrman if (0.0..=1.0).contains(&s) => {
+                1.0 - weight(1.0 - s, self.exponent)
+            }
+            AbsorptionWeight::Fuhrman => 0.0,
+        }
     }
 }
 
@@ -115,6 +141,7 @@ mod tests {
             length: 2.0,
             inward: 1.0,
             exponent: mu,
+            shape: AbsorptionWeight::AsPrinted,
         };
         let outlet = Layer {
             line: 10.0,
@@ -130,6 +157,43 @@ mod tests {
         assert_eq!(outlet.gamma(5.0), 0.0);
     }
 
+    /// Ref. [40]'s reading: gamma = 1 on the boundary line and 0 at the inner end (exactly),
+    /// strictly falling between, 0 outside; at the middle (exp(2^-3.5) - 1)/(e - 1) =
+    /// 0.053782..., the mirror of the printed reading's 1 - 0.053782; and it leaves the
+    /// inner end with zero slope: gamma(x_r) <= x_r^3.5 / (e - 1) e^{x_r^3.5} there, so
+    /// at a hundredth of the layer from the inner end it is below 1e-7 (the printed
+    /// reading's is 0.054 there, its steep start).
+    #[test]
+    fn ref_40s_weight_starts_from_zero_with_zero_slope_at_the_inner_end() {
+        let layer = Layer {
+            line: 10.0,
+            length: 2.0,
+            inward: -1.0,
+            exponent: 3.5,
+            shape: AbsorptionWeight::Fuhrman,
+        };
+        let printed = Layer {
+            shape: AbsorptionWeight::AsPrinted,
+            ..layer
+        };
+        assert_eq!(layer.gamma(10.0), 1.0);
+        assert_eq!(layer.gamma(8.0), 0.0);
+        assert_eq!(layer.gamma(7.9), 0.0);
+        assert_eq!(layer.gamma(10.1), 0.0);
+        let mid = (0.5f64.powf(3.5).exp() - 1.0) / (std::f64::consts::E - 1.0);
+        assert!((layer.gamma(9.0) - mid).abs() < 1e-15);
+        assert!((layer.gamma(9.0) + printed.gamma(9.0) - 1.0).abs() < 1e-15);
+        assert!((mid - 0.053782).abs() < 1e-6, "{mid}");
+        assert!(layer.gamma(8.02) < 1e-7, "{}", layer.gamma(8.02));
+        assert!(printed.gamma(8.02) > 0.05, "{}", printed.gamma(8.02));
+        let mut last = 0.0;
+        for k in 1..=1000 {
+            let g = layer.gamma(8.0 + 2.0 * k as f64 / 1000.0);
+            assert!(g > last && g <= 1.0, "gamma at k = {k}: {g}");
+            last = g;
+        }
+    }
+
     /// Fluid particles along x in [0, 3] at y = 0.5, each perturbed off the target (u_in =
     /// 2 y, v = 0) by (du, dv) = (0.3, -0.2). After n relaxations the deviation is exactly
     /// (1 - gamma(x))^n times the first one (to 1e-15: n multiplications), so the rate is
@@ -141,6 +205,7 @@ mod tests {
             length: 2.0,
             inward: 1.0,
             exponent: 3.5,
+            shape: AbsorptionWeight::Fuhrman,
         };
         let target = |y: f64| 2.0 * y;
         let mut p = Particles::default();
@@ -181,6 +246,7 @@ mod tests {
             length: 1.5,
             inward: -1.0,
             exponent: 3.5,
+            shape: AbsorptionWeight::Fuhrman,
         };
         let mut p = Particles::default();
         let y0 = |k: usize| 1.0 + 0.05 * (k as f64).sin();
@@ -215,6 +281,7 @@ mod tests {
             length: 0.0,
             inward: 1.0,
             exponent: 3.5,
+            shape: AbsorptionWeight::Fuhrman,
         };
         let mut p = Particles::default();
         for k in 0..11 {

@@ -236,6 +236,9 @@ impl Backend for CpuBackend {
         }
         if let Some((layer, level)) = &ctx.open.outlet_layer {
             absorption::relax_elevation(p, layer, *level);
+            if ctx.open.outlet_layer_velocity {
+                absorption::relax_velocity(p, layer, |y| setup::inlet_velocity(ctx.case, y));
+            }
         }
     }
 

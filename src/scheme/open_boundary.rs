@@ -20,9 +20,11 @@ pub struct OpenBoundaries {
     /// The velocity absorption layer after the inlet (eqs. 27-28), if the case has one
     /// of length > 0.
     pub inlet_layer: Option<Layer>,
-    /// The elevation absorption layer before the outlet (eqs. 28-29) and the level it
-    /// relaxes to, if the case has one of length > 0.
+    /// The absorption layer before the outlet (eqs. 28-29) and the level it relaxes the
+    /// surface to, if the case has one of length > 0.
     pub outlet_layer: Option<(Layer, f64)>,
+    /// Whether the outlet layer relaxes the velocity too (`Absorption::velocity`).
+    pub outlet_layer_velocity: bool,
 }
 
 impl OpenBoundaries {
@@ -36,6 +38,7 @@ impl OpenBoundaries {
                 length: a.length,
                 inward,
                 exponent: a.exponent,
+                shape: a.weight,
             })
         };
         let inlet_layer = inlet.zip(case.inlet.as_ref()).and_then(|(x, i)| {
@@ -52,6 +55,7 @@ impl OpenBoundaries {
             dx: case.resolution.dx,
             inlet_layer,
             outlet_layer,
+            outlet_layer_velocity: case.outlet.absorption.as_ref().is_some_and(|a| a.velocity),
         }
     }
 }
