@@ -1086,6 +1086,40 @@ mod tests {
         );
     }
 
+    /// Each zoned case file is its uniform validation case (Re = 34 and 40) with the
+    /// `[[zone]]` tables added and nothing else changed, so a zoned run differs from the
+    /// uniform one only by its particle sizes; and `--zones` takes the Re = 34 file as it
+    /// takes the Re = 40 one: the same three levels, valid on both cases at dx 0.1 and
+    /// 0.2.
+    #[test]
+    fn zoned_case_files_are_the_uniform_cases_with_zones() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("validation");
+        let forty = read_zones(&dir.join("cylinder-re40-zones.toml")).unwrap();
+        for (uniform, file) in [
+            (RE34, "cylinder-re34-zones.toml"),
+            (RE40, "cylinder-re40-zones.toml"),
+        ] {
+            let path = dir.join(file);
+            let mut zoned = crate::config::load_case(&path).unwrap();
+            let base = parse_case(uniform, "uniform.toml").unwrap();
+            assert_eq!(zoned.zones.len(), 3, "{file}");
+            zoned.zones.clear();
+            zoned.name = base.name.clone();
+            assert_eq!(resolved_toml(&zoned), resolved_toml(&base), "{file}");
+            let zones = read_zones(&path).unwrap();
+            assert_eq!(zones, forty, "{file}");
+            for case_text in [RE34, RE40] {
+                for dx in [0.1, 0.2] {
+                    let mut case = parse_case(case_text, "case.toml").unwrap();
+                    case.resolution.dx = dx;
+                    case.zones = zones.clone();
+                    parse_case(&resolved_toml(&case), "zoned.toml")
+                        .unwrap_or_else(|e| panic!("{file} at dx {dx}: {e}"));
+                }
+            }
+        }
+    }
+
     /// The built-in reference parses with both solutions, at the values the reports cite.
     #[test]
     fn built_in_reference_has_both_solutions() {
