@@ -7,7 +7,8 @@
 //! `cargo run --release --example zones_window -- CASE T_END WINDOW STEPS_CSV [uniform]`
 //! writes one row per step to STEPS_CSV (t, dt, particles, splits, merges, fluid volume
 //! before and after the pass, Cd, Cl, pressure iterations, the step's wall seconds) and
-//! prints one JSON line: Cd (time mean over the last WINDOW), L/D and the separation
+//! prints one JSON line (with ZONES_WINDOW_WALL_LIMIT=S in the environment the run stops
+//! after S wall seconds and the window is the last WINDOW of the time reached): Cd (time mean over the last WINDOW), L/D and the separation
 //! angle (means of samples once per time unit over the window), particle counts, wall
 //! and CPU seconds (process user + system time from /proc/self/stat, Linux; null
 //! elsewhere), wall seconds per unit simulated time, and the fluid volume drift.
@@ -55,13 +56,20 @@ fn main() {
     )
     .unwrap();
     let (start, cpu0) = (Instant::now(), cpu_seconds());
-    let t0 = t_end - window;
-    let (mut cd, mut cdp, mut cdv, mut cl, mut span) = (0.0, 0.0, 0.0, 0.0, 0.0);
-    let (mut ld, mut sep) = (Vec::new(), Vec::new());
+    // A run may stop at a wall-clock limit (ZONES_WINDOW_WALL_LIMIT seconds) before
+    // t_end: the window is then the last WINDOW of the time reached, so the histories
+    // are kept and the means taken at the end.
+    let limit: f64 = std::env::var("ZONES_WINDOW_WALL_LIMIT")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(f64::INFINITY);
+    // (t before, t after, cd, cd_p, cd_v, cl) per step; (t, L/D, separation) per time unit.
+    let mut hist: Vec<[f64; 6]> = Vec::new();
+    let mut samples: Vec<(f64, Option<f64>, Option<f64>)> = Vec::new();
     let (mut splits, mut merges, mut n_max, mut n_min) = (0, 0, n0, n0);
     let (mut vol0, mut vol_last, mut pass_change, mut pass_max) = (None, 0.0, 0.0, 0.0f64);
-    let mut next_sample = t0;
-    while sim.t < t_end {
+    let mut next_sample = 1.0;
+    while sim.t < t_end && start.elapsed().as_secs_f64() < limit {
         let t_before = sim.t;
         let st = sim
             .advance()
@@ -95,28 +103,41 @@ fn main() {
             st.seconds.total
         )
         .unwrap();
-        // Time means by the rectangle rule on the step's own dt, over [t0, t_end].
-        if sim.t > t0 {
-            let w = sim.t - t_before.max(t0);
-            cd += w * f.cd;
-            cdp += w * f.cd_p;
-            cdv += w * f.cd_v;
-            cl += w * f.cl;
-            span += w;
-        }
+        csv.flush().unwrap();
+        hist.push([t_before, sim.t, f.cd, f.cd_p, f.cd_v, f.cl]);
         if sim.t >= next_sample {
             next_sample += 1.0;
             let p = &sim.particles;
             let grid = CellGrid::build(&p.x, &p.y, neighbours::max_support(&p.h), &sim.period);
             let probe = 0.25 * finest;
-            if let Some(l) = wake::wake_length(p, &grid, &sim.period, centre, diameter, probe) {
-                ld.push(l);
-            }
-            if let Some(s) = wake::separation_angle(&surface) {
-                sep.push(s);
-            }
+            let l = wake::wake_length(p, &grid, &sim.period, centre, diameter, probe);
+            samples.push((sim.t, l, wake::separation_angle(&surface)));
         }
     }
+    // Time means by the rectangle rule on each step's own dt, over the last window.
+    let t0 = sim.t - window;
+    let (mut m, mut span) = ([0.0; 4], 0.0);
+    for h in &hist {
+        if h[1] > t0 {
+            let w = h[1] - h[0].max(t0);
+            for k in 0..4 {
+                m[k] += w * h[2 + k];
+            }
+            span += w;
+        }
+    }
+    let [cd, cdp, cdv, cl] = m.map(|v| v / span);
+    let in_window = |s: &&(f64, Option<f64>, Option<f64>)| s.0 >= t0;
+    let ld: Vec<f64> = samples
+        .iter()
+        .filter(in_window)
+        .filter_map(|s| s.1)
+        .collect();
+    let sep: Vec<f64> = samples
+        .iter()
+        .filter(in_window)
+        .filter_map(|s| s.2)
+        .collect();
     csv.flush().unwrap();
     let wall = start.elapsed().as_secs_f64();
     let cpu = cpu_seconds().zip(cpu0).map(|(b, a)| b - a);
@@ -128,17 +149,18 @@ fn main() {
     let vol0 = vol0.unwrap_or(0.0);
     let opt = |v: Option<f64>| v.map_or("null".to_string(), |x| format!("{x:.1}"));
     println!(
-        "{{\"case\": \"{}\", \"uniform\": {}, \"finest_dx\": {finest}, \"t_end\": {}, \"window\": {window}, \"particles_start\": {n0}, \"particles_end\": {}, \"particles_min\": {n_min}, \"particles_max\": {n_max}, \"steps\": {}, \"splits\": {splits}, \"merges\": {merges}, \"volume_drift\": {:e}, \"pass_volume_change\": {pass_change:e}, \"pass_volume_change_max\": {pass_max:e}, \"cd\": {}, \"cd_p\": {}, \"cd_v\": {}, \"cl\": {}, \"wake_length\": {}, \"wake_length_sd\": {}, \"separation_deg\": {}, \"separation_sd\": {}, \"samples\": {}, \"wall_s\": {wall:.1}, \"cpu_s\": {}, \"wall_s_per_unit_time\": {:.1}}}",
+        "{{\"case\": \"{}\", \"uniform\": {}, \"finest_dx\": {finest}, \"t_end\": {}, \"window\": [{t0}, {}], \"particles_start\": {n0}, \"particles_end\": {}, \"particles_min\": {n_min}, \"particles_max\": {n_max}, \"steps\": {}, \"splits\": {splits}, \"merges\": {merges}, \"volume_drift\": {:e}, \"pass_volume_change\": {pass_change:e}, \"pass_volume_change_max\": {pass_max:e}, \"cd\": {}, \"cd_p\": {}, \"cd_v\": {}, \"cl\": {}, \"wake_length\": {}, \"wake_length_sd\": {}, \"separation_deg\": {}, \"separation_sd\": {}, \"samples\": {}, \"wall_s\": {wall:.1}, \"cpu_s\": {}, \"wall_s_per_unit_time\": {:.1}}}",
         a[0],
         a.len() == 5,
+        sim.t,
         sim.t,
         sim.particles.len(),
         sim.step,
         (vol_last - vol0) / vol0,
-        cd / span,
-        cdp / span,
-        cdv / span,
-        cl / span,
+        cd,
+        cdp,
+        cdv,
+        cl,
         mean(&ld),
         sd(&ld),
         mean(&sep),
