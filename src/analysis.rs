@@ -105,12 +105,19 @@ pub fn peak_frequency(t: &[f64], v: &[f64]) -> Option<f64> {
             (re * re + im * im).sqrt()
         })
         .collect();
-    // Skip the lowest bins (mean leakage through the window) and ask for two cycles.
+    // Skip the lowest bins (mean leakage through the window) and ask for two cycles: bin
+    // k is k cycles over the record, so a peak that is not above bin 1 (the largest bin
+    // from 2 on, leaning on a larger bin 1) is a record of fewer than two cycles. Without
+    // this the parabola through bins 1-3 of such a record has no maximum between them
+    // and its vertex may lie anywhere, below zero too (the Table 1 report printed a
+    // surface frequency of -3.5 for a record of one time unit).
     let kmax = (2..mag.len()).max_by(|&a, &b| mag[a].total_cmp(&mag[b]))?;
     let df = 1.0 / (n as f64 * dt);
-    if (kmax as f64) < 2.0 {
+    if mag[kmax] <= mag[kmax - 1] {
         return None;
     }
+    // kmax is now a strict local maximum (mag[kmax + 1] <= mag[kmax] by the search), so
+    // the parabola's vertex lies within half a bin of it.
     let shift = if kmax + 1 < mag.len() {
         let (a, b, c) = (
             mag[kmax - 1].max(1e-300).ln(),
@@ -155,6 +162,44 @@ mod tests {
             "{s:?}"
         );
         assert!((s.mean_cd - 1.5).abs() < 1e-12);
+    }
+
+    /// A record of 1.2 cycles of a sine has no frequency (its largest bin from 2 on leans
+    /// on a larger bin 1; before, the parabolic refinement then returned frequencies far
+    /// off, negative among them); 1.7 cycles give none or one within half a bin; 2.5
+    /// cycles give theirs within a tenth of a bin. And no record, whatever its shape,
+    /// gives a frequency below 1.5 cycles over its span, so none is negative.
+    #[test]
+    fn records_of_fewer_than_two_cycles_have_no_frequency() {
+        let t: Vec<f64> = (0..400).map(|k| k as f64 * 0.0025).collect();
+        let sine = |cycles: f64, phase: f64| -> Vec<f64> {
+            t.iter()
+                .map(|&x| (2.0 * PI * cycles * x + phase).sin())
+                .collect()
+        };
+        for phase in [0.0, 0.7, 1.9, 3.0] {
+            assert_eq!(peak_frequency(&t, &sine(1.2, phase)), None, "{phase}");
+            // 1.7 cycles put the largest bin at 2: a frequency, but near the truth.
+            if let Some(f) = peak_frequency(&t, &sine(1.7, phase)) {
+                assert!((f - 1.7).abs() < 0.5, "{f} at phase {phase}");
+            }
+            let f = peak_frequency(&t, &sine(2.5, phase)).unwrap();
+            assert!((f - 2.5).abs() < 0.1, "{f} at phase {phase}");
+        }
+        // A ramp with a wiggle, a spike, noise-like sums: never below 1.5 cycles.
+        let span = t[t.len() - 1];
+        let shapes: Vec<Vec<f64>> = vec![
+            t.iter().map(|&x| x + 0.01 * (37.0 * x).sin()).collect(),
+            t.iter().map(|&x| if x > 0.6 { 1.0 } else { 0.0 }).collect(),
+            t.iter()
+                .map(|&x| (13.0 * x).sin() + (71.0 * x * x).cos() + 0.3 * (5.0 * x).cos())
+                .collect(),
+        ];
+        for v in shapes {
+            if let Some(f) = peak_frequency(&t, &v) {
+                assert!(f * span >= 1.5, "{f}: {} cycles", f * span);
+            }
+        }
     }
 
     /// A steady signal has no lift frequency.
