@@ -120,8 +120,9 @@ fn a_particle_through_the_open_top_is_removed_and_counted() {
 /// droplet is stopped at 2.5, 4 and 6; the pair is not. Ignored: it fails today
 /// (`fluid particle 0 left the domain through the right wall at (1.020614, 0.043718)`
 /// at t = 0.2287; at U = 4 and 6 too). The fix is to make it pass, not to change its numbers.
+/// It passes since the contact walls stop each arriving droplet by itself
+/// (`scheme::contact`, the tests below).
 #[test]
-#[ignore = "fails today: issue 8, the lone droplet through the far wall"]
 fn two_droplets_thrown_at_a_wall_stay_in_the_tank() {
     let text = r#"name = "two-droplets"
 [domain]
@@ -153,4 +154,97 @@ t_end = 0.5
             panic!("at t = {:.4}: {e}", sim.t);
         }
     }
+}
+
+/// A tank 1 x 1 (walls left, right and bottom, open top) at dx = 0.02, g = 1 and
+/// Re 4.27e4 as in `validation/dam-break.toml`, with a fixed step of 0.002 (the CFL
+/// step at U = 2.5) and no shifting (its Taylor correction of u, eq. 36, would move
+/// the velocity measured here), and one fluid particle for each (x, y, u) given
+/// (velocity (u, 0)).
+fn droplets(at: &[(f64, f64, f64)]) -> Simulation {
+    // A block of one column and as many rows as droplets; then moved where asked.
+    let top = 0.5 + 0.02 * at.len() as f64;
+    let text = format!(
+        r#"name = "droplets"
+[domain]
+x = [0.0, 1.0]
+y = [0.0, 1.0]
+left = "wall"
+right = "wall"
+bottom = "wall"
+top = "open"
+[[fluid]]
+x = [0.5, 0.52]
+y = [0.5, {top}]
+[physics]
+re = 42700.0
+gravity = [0.0, -1.0]
+initial_pressure = "zero"
+[resolution]
+dx = 0.02
+[time]
+t_end = 1.0
+dt = 0.002
+[shifting]
+enabled = false
+"#
+    );
+    let mut sim = Simulation::new(parse_case(&text, "droplets.toml").unwrap());
+    let p = &mut sim.particles;
+    let fluid: Vec<usize> = (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid).collect();
+    assert_eq!(fluid.len(), at.len());
+    for (&i, &(x, y, u)) in fluid.iter().zip(at) {
+        (p.x[i], p.y[i], p.u[i], p.v[i]) = (x, y, u, 0.0);
+    }
+    sim
+}
+
+/// The velocity of the fluid particle nearest to (x, y).
+fn velocity_near(sim: &Simulation, x: f64, y: f64) -> (f64, f64) {
+    let p = &sim.particles;
+    let i = (0..p.len())
+        .filter(|&i| p.kind[i] == Kind::Fluid)
+        .min_by(|&a, &b| {
+            let d = |k: usize| (p.x[k] - x).hypot(p.y[k] - y);
+            d(a).total_cmp(&d(b))
+        })
+        .unwrap();
+    (p.u[i], p.v[i])
+}
+
+/// Issue 8's mechanism, one step of it: a splash droplet moving at U = 2.5 into the
+/// right wall (wall line x = 1), placed so that its intermediate position x* = x^n +
+/// dt U (eq. 9) is at contact, half a spacing from the wall line. The contact walls
+/// (`scheme::contact`) take the pressure that leaves it no approach at all after the
+/// correction (eq. 12): its u is 0 to round-off (1e-9 of U; the wall values are held
+/// exact, the droplet's own increment is 0). With the Laplacian wall rows that were
+/// there before it fails: they took about ten steps to stop such a droplet (README).
+#[test]
+fn a_droplet_arriving_at_contact_is_stopped_in_one_step() {
+    let (dt, u) = (0.002, 2.5);
+    let x0 = 0.99 - dt * u;
+    let mut sim = droplets(&[(x0, 0.5, u)]);
+    sim.advance().unwrap();
+    let (ux, _) = velocity_near(&sim, 0.99, 0.5);
+    assert!(ux.abs() < 1e-9 * u, "u after the step {ux}");
+}
+
+/// The two-droplet form of issue 8's far-wall escape (`two_droplets_thrown_at_a_wall_
+/// stay_in_the_tank`), one step of it: the droplet arriving as in the test above, and a
+/// second one a spacing above it leaving the wall at the same speed, inside the support
+/// of the same contact walls. The arriving droplet is stopped exactly as when it is
+/// alone: each fluid neighbour asks the walls for its own push, and one that leaves asks
+/// for none. With the Laplacian wall rows that were there before, whose divergence
+/// summed both droplets, the leaver's separation cancelled the arriver's approach.
+#[test]
+fn a_droplet_leaving_a_wall_does_not_let_another_through() {
+    let (dt, u) = (0.002, 2.5);
+    let x0 = 0.99 - dt * u;
+    let mut sim = droplets(&[(x0, 0.5, u), (x0, 0.52, -u)]);
+    sim.advance().unwrap();
+    let (ux, _) = velocity_near(&sim, 0.99, 0.5);
+    assert!(ux.abs() < 1e-9 * u, "u after the step {ux}");
+    // The leaver goes on leaving: the walls did not pull it back.
+    let (lx, _) = velocity_near(&sim, x0 - dt * u, 0.52);
+    assert!(lx < -0.9 * u, "the leaver's u {lx}");
 }

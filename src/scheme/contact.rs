@@ -1,37 +1,52 @@
 //! Wall rows at a contact line (section 2.3 with the free-surface condition of 2.4):
-//! the wall may push the fluid off but not pull it.
+//! the wall stops the fluid that arrives, lets go of the fluid that leaves, and never
+//! pulls.
 //!
 //! A wall boundary particle solves the pressure equation (section 2.3). Where all the
 //! fluid it sees is free-surface fluid (p = 0: the toe of a front sliding along the bed,
-//! a film or a stranded particle on a wall), its row is the only pressure unknown
-//! between that fluid and the wall, and its pressure is the only force that keeps the
-//! fluid out of the wall. Its source is the divergence of the fluid moving past it; where
-//! the fluid moves away the row answers with suction (issue 8: -0.04 to -0.97 under the
-//! dam-break toe and under a particle on the left wall, which both were pulled into the
-//! wall and left the domain). In the continuum such a wall point is on the free surface
-//! itself: the fluid next to it is at the ambient pressure, so there is no fluid
-//! interior that could carry a tension to the wall, and the fluid leaves the wall
-//! instead (the contact line moves). The wall point's pressure is bounded below by the
-//! ambient pressure plus the static head from the surface to it, the value the Neumann
-//! condition dp/dn = rho g . n of section 2.3 gives it in a fluid at rest:
-//!   p_b >= p_s = rho g . (x_b - x_j),  x_j the nearest free-surface neighbour (p_j = 0).
-//! (Above the surface level p_s < 0: a tank at rest keeps its hydrostatic wall values;
-//! under a sheet on the bed p_s > 0.) The wall point obeys the unilateral (Signorini)
-//! contact condition
-//!   p_b >= p_s,  the pressure equation where p_b > p_s,  p_b = p_s where the fluid
-//!   separates,
-//! which is the static surface condition on the part that separates and the pressure
-//! equation on the part that is pressed. Walls that see interior fluid keep their
-//! pressure equation whatever its sign (suction below a body is physical there).
+//! a film or a stranded particle on a wall, a splash droplet thrown at a wall), its
+//! pressure is the only force that keeps that fluid out of the wall. In the continuum
+//! such a wall point is on the free surface itself: there is no fluid interior that
+//! could carry a tension to it, and the fluid there obeys the unilateral (Signorini)
+//! contact condition: where it separates the wall is at the static pressure
+//!   p_s = rho g . (x_b - x_j),  x_j the nearest free-surface neighbour (p_j = 0),
+//! the value the Neumann condition dp/dn = rho g . n of section 2.3 gives a fluid at
+//! rest (above the surface level p_s < 0: a tank at rest keeps its hydrostatic wall
+//! values); where it is pressed, the wall pressure is whatever stops its motion into
+//! the wall. The pressed part is the Neumann condition of the projection at a wall,
+//! u^{n+1} . n = 0 (or, before contact, no closer than contact within the step).
 //!
-//! Solved by the primal active-set method (Hintermüller, Ito & Kunisch 2002) on the
-//! assembled system: rows whose new pressure comes out below p_s become Dirichlet rows
-//! p^{n+1} = p_s (dp = p_s - p^n) and the system is solved again, until no contact wall
-//! is below its bound. Each pass only adds rows, so it ends after at most as many passes as
-//! there are contact walls (in practice one or two).
+//! Issue 8 (README, "a droplet thrown at a wall"): these rows were the Laplacian row of
+//! eq. (11) with the source of eq. (24), bounded below by p_s. That row is the wrong
+//! equation here twice over. (1) Its divergence lumps every fluid neighbour into one
+//! number, so a droplet leaving the wall cancels one arriving at it: two splash
+//! droplets one spacing apart at 2.5 reached the right wall, the walls threw the first
+//! back, and with the second still arriving at 0.82 the rows fell to their bound and it
+//! coasted through. (2) Its coupling to the neighbouring walls, dry walls at p = 0
+//! included, is many times its coupling to the one droplet (a single pair), so the
+//! walls answered with a fraction of the pressure that stops it (about a tenth per
+//! step, mu_ww small): a lone droplet took about ten steps to stop and went about 2 dx
+//! into the wall layers. Now each contact wall takes, as a Dirichlet row,
+//!   p_b^{n+1} = p_s + q_b,   q_b = max_j q_jb >= 0,
+//! q_jb the least uniform pressure over the contact walls in fluid neighbour j's support
+//! that keeps j from closing its gap to the wall faster than it can within the step:
+//!   (v_j - dt q grad_j 1_C) . n_b >= -max(gap_jb, 0) / dt,
+//! where v_j is the velocity the correction (eq. 12) leaves j with when the contact
+//! walls are at p_s (its predicted u*_j with their p^n - p_s taken back out), grad_j 1_C
+//! the corrected gradient (eq. 3) at j of a unit pressure on the contact walls and their
+//! dummies, n_b the wall normal into the fluid, and gap_jb j's distance from the wall
+//! line less half its spacing (where the first fluid layer sits). Each neighbour that
+//! arrives asks for its own push, a neighbour that leaves asks for none, and a wall
+//! takes the largest: what one droplet gets does not depend on what another near the
+//! same wall does. For a lone droplet the walls in its support all take its q, and its
+//! normal velocity after the correction is exactly the one allowed (test:
+//! `a_droplet_arriving_at_contact_is_stopped_in_one_step`). Walls that see interior
+//! fluid keep their pressure equation whatever its sign (suction below a body is
+//! physical there).
 
 use crate::linalg::CsrMatrix;
 use crate::neighbours::{NeighbourLists, Pair};
+use crate::operators::{gradient_weight, Geometry};
 use crate::particles::{Kind, Particles};
 
 /// Wall boundary particles whose fluid neighbours are all free-surface particles (and
@@ -76,175 +91,91 @@ pub fn contact_walls_into(
 }
 
 /// Replace row i of `a` by the identity row.
-fn make_identity_row(a: &mut CsrMatrix, i: usize) {
+pub fn make_identity_row(a: &mut CsrMatrix, i: usize) {
     for k in a.row_ptr[i]..a.row_ptr[i + 1] {
         a.values[k] = if a.col_idx[k] as usize == i { 1.0 } else { 0.0 };
     }
 }
 
-/// Enforce p^{n+1} = p_now + dp >= p_s on the `candidates` rows (index, p_s) of the solved system
-/// a dp = rhs by the active-set passes described in the module doc. `solve(a, rhs, dp)`
-/// re-solves in place (dp holds the previous solution as the initial guess). Returns
-/// how many rows were made Dirichlet and the summed result of the re-solves. `fixed` is
-/// scratch (reused storage).
-pub fn unilateral_walls<S, E>(
-    a: &mut CsrMatrix,
-    rhs: &mut [f64],
-    dp: &mut [f64],
-    p_now: &[f64],
-    candidates: &[(usize, f64)],
-    fixed: &mut Vec<bool>,
-    mut solve: S,
-) -> Result<(usize, usize), E>
-where
-    S: FnMut(&CsrMatrix, &[f64], &mut [f64]) -> Result<usize, E>,
-{
-    fixed.clear();
-    fixed.resize(candidates.len(), false);
-    let (mut n_fixed, mut iterations) = (0, 0);
-    loop {
-        let mut added = false;
-        for (k, &(i, ps)) in candidates.iter().enumerate() {
-            if !fixed[k] && p_now[i] + dp[i] < ps {
-                fixed[k] = true;
-                added = true;
-                n_fixed += 1;
-                make_identity_row(a, i);
-                rhs[i] = ps - p_now[i];
-            }
-        }
-        if !added {
-            return Ok((n_fixed, iterations));
-        }
-        iterations += solve(a, rhs, dp)?;
-        // The Krylov solve meets the identity rows only to its tolerance: hold them exact.
-        for (k, &(i, ps)) in candidates.iter().enumerate() {
-            if fixed[k] {
-                dp[i] = ps - p_now[i];
-            }
-        }
-    }
+/// What [`contact_pressures`] reads: the particles at x* with u* (after eq. 10), their
+/// neighbour lists and correction matrices, and the step.
+#[derive(Clone, Copy)]
+pub struct ContactState<'a> {
+    pub p: &'a Particles,
+    pub lists: &'a NeighbourLists,
+    pub geo: &'a Geometry,
+    pub dt: f64,
+    /// The particle spacing that goes with a smoothing length (`setup::Params::spacing`).
+    pub spacing: &'a (dyn Fn(f64) -> f64 + Sync),
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// 1D chain: node 0 is a contact wall, nodes 1..n interior fluid, node n+1 the free
-    /// surface (dp = 0, column dropped). -lap dp = s with a source that pulls at the
-    /// wall (fluid leaving it). Without the condition the wall pressure is negative;
-    /// with it the wall is at p = 0 exactly and the rest solves the Dirichlet problem.
-    #[test]
-    fn contact_wall_never_pulls_and_the_rest_is_the_dirichlet_solution() {
-        let n = 6; // unknowns 0..n (0 = wall)
-        let mut row_ptr = vec![0];
-        let (mut col, mut val) = (vec![], vec![]);
-        for i in 0..n {
-            if i > 0 {
-                col.push((i - 1) as u32);
-                val.push(-1.0);
-            }
-            col.push(i as u32);
-            val.push(if i == 0 { 1.0 } else { 2.0 });
-            if i + 1 < n {
-                col.push((i + 1) as u32);
-                val.push(-1.0);
-            }
-            row_ptr.push(col.len());
-        }
-        let mut a = CsrMatrix::new(n, row_ptr, col, val);
-        let dense = |a: &CsrMatrix| {
-            let mut m = vec![vec![0.0; n]; n];
-            for i in 0..n {
-                for k in a.row_ptr[i]..a.row_ptr[i + 1] {
-                    m[i][a.col_idx[k] as usize] = a.values[k];
-                }
-            }
-            m
-        };
-        // Gaussian elimination (tiny, well conditioned).
-        let gauss = |a: &CsrMatrix, b: &[f64], x: &mut [f64]| -> Result<usize, ()> {
-            let mut m = dense(a);
-            let mut r = b.to_vec();
-            for c in 0..n {
-                for k in c + 1..n {
-                    let f = m[k][c] / m[c][c];
-                    for j in c..n {
-                        m[k][j] -= f * m[c][j];
-                    }
-                    r[k] -= f * r[c];
-                }
-            }
-            for c in (0..n).rev() {
-                let s: f64 = (c + 1..n).map(|j| m[c][j] * x[j]).sum();
-                x[c] = (r[c] - s) / m[c][c];
-            }
-            Ok(1)
-        };
-        let p_now = vec![0.0; n];
-        // Suction at the wall row: the fluid beside it moves away.
-        let mut rhs = vec![0.0; n];
-        rhs[0] = -1.0;
-        rhs[2] = 0.1;
-        let mut dp = vec![0.0; n];
-        gauss(&a, &rhs, &mut dp).unwrap();
-        assert!(dp[0] < -0.1, "the plain system pulls: {}", dp[0]);
-        let (fixed, _) = unilateral_walls(
-            &mut a,
-            &mut rhs,
-            &mut dp,
-            &p_now,
-            &[(0, 0.0)],
-            &mut Vec::new(),
-            gauss,
-        )
-        .unwrap();
-        assert_eq!(fixed, 1);
-        assert_eq!(dp[0], 0.0);
-        // Interior: the Dirichlet problem dp_0 = 0, dp_n = 0, -lap dp = 0.1 at node 2.
-        let mut reference = vec![0.0; n];
-        let mut b = CsrMatrix::new(n, a.row_ptr.clone(), a.col_idx.clone(), a.values.clone());
-        make_identity_row(&mut b, 0);
-        let mut rb = rhs.clone();
-        rb[0] = 0.0;
-        gauss(&b, &rb, &mut reference).unwrap();
-        for i in 0..n {
-            // Same elimination on the same matrix: equal to round-off.
-            assert!(
-                (dp[i] - reference[i]).abs() < 1e-12,
-                "{i}: {} {}",
-                dp[i],
-                reference[i]
-            );
-        }
-        assert!(dp.iter().all(|&d| d >= 0.0));
+/// The pressure p^{n+1} = p_s + q of each contact wall in `walls` (same order, into
+/// `out`), as the module doc defines it. `slot` is scratch: for each particle its
+/// index in `walls`, or `u32::MAX`.
+pub fn contact_pressures(
+    s: ContactState<'_>,
+    walls: &[(usize, f64)],
+    slot: &mut Vec<u32>,
+    out: &mut Vec<f64>,
+) {
+    let ContactState {
+        p,
+        lists,
+        geo,
+        dt,
+        spacing,
+    } = s;
+    slot.clear();
+    slot.resize(p.len(), u32::MAX);
+    for (k, &(i, _)) in walls.iter().enumerate() {
+        slot[i] = k as u32;
     }
-
-    /// Pressed walls keep their pressure equation: with a compressing source nothing is
-    /// fixed and the solution is untouched.
-    #[test]
-    fn pressed_contact_wall_keeps_its_row() {
-        let mut a = CsrMatrix::new(
-            2,
-            vec![0, 2, 4],
-            vec![0, 1, 0, 1],
-            vec![1.0, -1.0, -1.0, 2.0],
-        );
-        let mut rhs = vec![1.0, 0.0];
-        let mut dp = vec![2.0, 1.0]; // solution of a dp = rhs
-        let before = a.values.clone();
-        let (fixed, it) = unilateral_walls(
-            &mut a,
-            &mut rhs,
-            &mut dp,
-            &[0.0, 0.0],
-            &[(0, 0.0)],
-            &mut Vec::new(),
-            |_, _, _| Err::<usize, ()>(()),
-        )
-        .unwrap();
-        assert_eq!((fixed, it), (0, 0));
-        assert_eq!(a.values, before);
-        assert_eq!(dp, vec![2.0, 1.0]);
-    }
+    // The contact wall a neighbour stands for: itself, or a dummy's boundary particle
+    // (a dummy's pressure is its boundary particle's plus the static head between them,
+    // so its p^n - p_s is its boundary particle's).
+    let contact_of = |k: usize| {
+        let b = if p.kind[k].is_dummy() {
+            p.link[k] as usize
+        } else {
+            k
+        };
+        (p.kind[b] == Kind::Wall && slot[b] != u32::MAX).then_some(b)
+    };
+    out.clear();
+    out.extend(walls.iter().map(|&(b, ps)| {
+        let (nx, ny) = (p.nx[b], p.ny[b]);
+        let mut q_b = 0.0f64;
+        for pair in lists.of(b) {
+            let j = pair.j as usize;
+            if p.kind[j] != Kind::Fluid {
+                continue;
+            }
+            // grad_j 1_C and the velocity j keeps with the contact walls at p_s.
+            let (mut cx, mut cy) = (0.0, 0.0);
+            let (mut vx, mut vy) = (p.u[j], p.v[j]);
+            for r in lists.of(j) {
+                let Some(c) = contact_of(r.j as usize) else {
+                    continue;
+                };
+                let (wx, wy) = gradient_weight(geo, j, r, &p.vol);
+                cx += wx;
+                cy += wy;
+                let dev = p.p[c] - walls[slot[c] as usize].1;
+                vx += dt * dev * wx;
+                vy += dt * dev * wy;
+            }
+            // The push a unit q gives j along n_b (eq. 12): -dt grad_j 1_C . n_b.
+            let push = -dt * (cx * nx + cy * ny);
+            if push <= 0.0 {
+                continue; // these walls cannot push j off this wall
+            }
+            // pair.dx = x_j - x_b: j's distance from b's wall line, less half a spacing.
+            let gap = pair.dx * nx + pair.dy * ny - p.wall_dist[b] - 0.5 * spacing(p.h[j]);
+            let need = -(vx * nx + vy * ny) - gap.max(0.0) / dt;
+            if need > 0.0 {
+                q_b = q_b.max(need / push);
+            }
+        }
+        ps + q_b
+    }));
 }

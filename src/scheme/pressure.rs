@@ -34,10 +34,20 @@ pub struct PressureWork {
     pub pc: PreconditionerSlot,
     /// Scratch of the pinned-row closure (`compatibility`).
     pub closure: [Vec<f64>; 2],
-    /// Contact walls and their bounds, and which are held (`contact`).
-    pub contact: (Vec<(usize, f64)>, Vec<bool>),
+    /// Contact walls with their static bounds, their pressures, and scratch (`contact`).
+    pub contact: ContactWork,
     /// The solver of the GPU backend, where the solves run on the device.
     pub device: Option<std::sync::Arc<dyn SparseSolver>>,
+}
+
+/// Storage of the contact-wall rows (`contact`), reused every step.
+#[derive(Debug, Default)]
+pub struct ContactWork {
+    /// Contact walls and their static bounds p_s.
+    pub walls: Vec<(usize, f64)>,
+    /// Their pressures p^{n+1} (`contact::contact_pressures`).
+    pub target: Vec<f64>,
+    pub slot: Vec<u32>,
 }
 
 /// Assemble -lap dp with the case's Laplacian (`[operators] laplacian`); each dummy's coefficient goes into its
@@ -248,6 +258,26 @@ pub fn pressure_increment(
     dp.par_iter_mut().enumerate().for_each(|(i, d)| {
         *d = if active[i] && i != pin { p.dp[i] } else { 0.0 };
     });
+    // Contact walls (`contact`): Dirichlet rows at the pressure that stops the fluid
+    // arriving at them and lets go of the fluid that leaves.
+    if has_dirichlet {
+        let c = &mut work.contact;
+        contact::contact_walls_into(p, lists, (ctx.params.gx, ctx.params.gy), &mut c.walls);
+        let spacing = |h: f64| ctx.params.spacing(h);
+        let state = contact::ContactState {
+            p: &*p,
+            lists,
+            geo,
+            dt,
+            spacing: &spacing,
+        };
+        contact::contact_pressures(state, &c.walls, &mut c.slot, &mut c.target);
+        for (&(i, _), &pt) in c.walls.iter().zip(&c.target) {
+            contact::make_identity_row(&mut work.matrix.a, i);
+            rhs[i] = pt - p.p[i];
+            dp[i] = rhs[i];
+        }
+    }
     let pk = Choice::from(&ctx.case.solver);
     let opts = ctx.solver_options();
     let dev = work.device.as_deref();
@@ -271,26 +301,16 @@ pub fn pressure_increment(
         }
         other => other?,
     };
-    let ls = pressure_solve(a, work.pc.current(), &opts, dev);
     let first = st.iterations;
-    let mut changed_matrix = false;
     if has_dirichlet {
-        // Contact walls push but never pull (`contact`): active-set passes.
-        let (walls, fixed) = &mut work.contact;
-        contact::contact_walls_into(p, lists, (ctx.params.gx, ctx.params.gy), walls);
-        if !walls.is_empty() {
-            let slot = &mut work.pc;
-            let resolve = |a: &CsrMatrix, b: &[f64], x: &mut [f64]| {
-                let ls = pressure_solve(a, slot.rebuild(a, pk, System::Pressure)?, &opts, dev);
-                Ok::<_, StepError>(solve(&ls, b, x, ws)?.iterations)
-            };
-            let a = &mut work.matrix.a;
-            let (n_fixed, it) = contact::unilateral_walls(a, rhs, dp, &p.p, walls, fixed, resolve)?;
-            st.iterations += it;
-            changed_matrix = n_fixed > 0;
+        // The Krylov solve meets the identity rows only to its tolerance: hold them exact.
+        let c = &work.contact;
+        for (&(i, _), &pt) in c.walls.iter().zip(&c.target) {
+            dp[i] = pt - p.p[i];
         }
     } else if pin != usize::MAX {
         // The pinned row's own equation, closed with a uniform source (`compatibility`).
+        let ls = pressure_solve(a, work.pc.current(), &opts, dev);
         let sys = compatibility::Pinned {
             p: &*p,
             near,
@@ -307,12 +327,7 @@ pub fn pressure_increment(
         )?;
         st.iterations += st2.iterations;
     }
-    if changed_matrix {
-        // Rebuilt for the contact rows of this step's solve only.
-        work.pc.invalidate();
-    } else {
-        work.pc.record(first);
-    }
+    work.pc.record(first);
     // Dummies share their boundary particle's increment; inactive walls stay.
     let active = &work.matrix.active;
     for i in 0..n {
