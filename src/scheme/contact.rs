@@ -28,17 +28,18 @@
 //! step, mu_ww small): a lone droplet took about ten steps to stop and went about 2 dx
 //! into the wall layers. Now each contact wall takes, as a Dirichlet row,
 //!   p_b^{n+1} = p_s + q_b,   q_b = max_j q_jb >= 0,
-//! q_jb the least uniform pressure over the contact walls in fluid neighbour j's support
-//! that keeps j from closing its gap to the wall faster than it can within the step:
-//!   (v_j - dt q grad_j 1_C) . n_b >= -max(gap_jb, 0) / dt,
+//! q_jb the least uniform increment over the walls in fluid neighbour j's support that
+//! keeps j from closing its gap to the wall faster than it can within the step:
+//!   (v_j - dt q grad_j 1_W) . n_b >= -max(gap_jb, 0) / dt,
 //! where v_j is the velocity the correction (eq. 12) leaves j with when the contact
-//! walls are at p_s (its predicted u*_j with their p^n - p_s taken back out), grad_j 1_C
-//! the corrected gradient (eq. 3) at j of a unit pressure on the contact walls and their
-//! dummies, n_b the wall normal into the fluid, and gap_jb j's distance from the wall
+//! walls are at p_s (its predicted u*_j with their p^n - p_s taken back out), grad_j 1_W
+//! the corrected gradient (eq. 3) at j of a unit pressure on the walls and dummies in
+//! its support, n_b the wall normal into the fluid, and gap_jb j's distance from the wall
 //! line less half its spacing (where the first fluid layer sits). Each neighbour that
 //! arrives asks for its own push, a neighbour that leaves asks for none, and a wall
 //! takes the largest: what one droplet gets does not depend on what another near the
-//! same wall does. For a lone droplet the walls in its support all take its q, and its
+//! same wall does. For a lone droplet the walls in its support are all contact walls and
+//! all take its q, and its
 //! normal velocity after the correction is exactly the one allowed (test:
 //! `a_droplet_arriving_at_contact_is_stopped_in_one_step`). Walls that see interior
 //! fluid keep their pressure equation whatever its sign (suction below a body is
@@ -150,21 +151,32 @@ pub fn contact_pressures(
             if p.kind[j] != Kind::Fluid {
                 continue;
             }
-            // grad_j 1_C and the velocity j keeps with the contact walls at p_s.
+            // grad_j 1_W over every wall and dummy in j's support, and the velocity j
+            // keeps with the contact walls at p_s.
             let (mut cx, mut cy) = (0.0, 0.0);
             let (mut vx, mut vy) = (p.u[j], p.v[j]);
             for r in lists.of(j) {
-                let Some(c) = contact_of(r.j as usize) else {
+                let k = r.j as usize;
+                if !matches!(p.kind[k], Kind::Wall | Kind::WallDummy) {
                     continue;
-                };
+                }
                 let (wx, wy) = gradient_weight(geo, j, r, &p.vol);
                 cx += wx;
                 cy += wy;
-                let dev = p.p[c] - walls[slot[c] as usize].1;
-                vx += dt * dev * wx;
-                vy += dt * dev * wy;
+                if let Some(c) = contact_of(k) {
+                    let dev = p.p[c] - walls[slot[c] as usize].1;
+                    vx += dt * dev * wx;
+                    vy += dt * dev * wy;
+                }
             }
-            // The push a unit q gives j along n_b (eq. 12): -dt grad_j 1_C . n_b.
+            // The push along n_b (eq. 12) that a unit increment on all those walls gives
+            // j: -dt grad_j 1_W . n_b. All of them, not the contact walls alone: where
+            // j also sees walls with interior fluid (the toe of a front), those answer
+            // its approach through their own rows, and a few contact walls at the edge
+            // of j's support would otherwise be asked for the whole push (a small push,
+            // a large q). With the contact walls alone the validation dam break at
+            // dx 0.02 stopped at t = 0.77 with a particle through the right wall at
+            // (6.57, 2.66), while the front was near x 1.6 (not traced further).
             let push = -dt * (cx * nx + cy * ny);
             if push <= 0.0 {
                 continue; // these walls cannot push j off this wall
