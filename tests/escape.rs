@@ -218,7 +218,8 @@ fn velocity_near(sim: &Simulation, x: f64, y: f64) -> (f64, f64) {
 /// (`scheme::contact`) take the pressure that leaves it no approach at all after the
 /// correction (eq. 12): its u is 0 to round-off (1e-9 of U; the wall values are held
 /// exact, the droplet's own increment is 0). With the Laplacian wall rows that were
-/// there before it fails: they took about ten steps to stop such a droplet (README).
+/// there before (bounded below by p_s) it fails: u = 2.10 after the step, a sixth of
+/// U taken off (README: about ten steps to stop such a droplet).
 #[test]
 fn a_droplet_arriving_at_contact_is_stopped_in_one_step() {
     let (dt, u) = (0.002, 2.5);
@@ -235,7 +236,8 @@ fn a_droplet_arriving_at_contact_is_stopped_in_one_step() {
 /// of the same contact walls. The arriving droplet is stopped exactly as when it is
 /// alone: each fluid neighbour asks the walls for its own push, and one that leaves asks
 /// for none. With the Laplacian wall rows that were there before, whose divergence
-/// summed both droplets, the leaver's separation cancelled the arriver's approach.
+/// summed both droplets, the leaver's separation cancelled part of the arriver's
+/// approach: it kept u = 2.27 after the step, against 2.10 when alone.
 #[test]
 fn a_droplet_leaving_a_wall_does_not_let_another_through() {
     let (dt, u) = (0.002, 2.5);
