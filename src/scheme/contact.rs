@@ -24,9 +24,10 @@
 //! back, and with the second still arriving at 0.82 the rows fell to their bound and it
 //! coasted through. (2) Its coupling to the neighbouring walls, dry walls at p = 0
 //! included, is many times its coupling to the one droplet (a single pair), so the
-//! walls answered with a fraction of the pressure that stops it (about a tenth per
-//! step, mu_ww small): a lone droplet took about ten steps to stop and went about 2 dx
-//! into the wall layers. Now each contact wall takes, as a Dirichlet row,
+//! walls answered with a fraction of the pressure that stops it (mu_ww small; in
+//! `a_droplet_arriving_at_contact_is_stopped_in_one_step` a sixth of U came off in the
+//! step): in the dam break a lone droplet took about ten steps to stop and went about
+//! 2 dx into the wall layers. Now each contact wall takes, as a Dirichlet row,
 //!   p_b^{n+1} = p_s + q_b,   q_b = max_j q_jb >= 0,
 //! q_jb the least uniform increment over the walls in fluid neighbour j's support that
 //! keeps j from closing its gap to the wall faster than it can within the step:
