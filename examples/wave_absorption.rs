@@ -13,7 +13,6 @@
 //! reflection at a probe is the largest difference from the same run with L large
 //! enough that the pulse does not reach the outlet layer by T_END.
 
-use isph::config::parse_case;
 use isph::testing::{wave_channel, wave_channel_series};
 
 fn main() {
@@ -25,7 +24,7 @@ fn main() {
     let (amp, sigma, xc, t_end) = (a[4], a[5], a[6], a[7]);
     let every = a.get(8).copied().unwrap_or(0.25);
     let keys = std::env::var("OUTLET").unwrap_or_default();
-    let case = parse_case(&wave_channel(l, dx, [lin, lout], &keys, t_end), "w.toml").unwrap();
+    let case = wave_channel(l, dx, [lin, lout], &keys, t_end);
     let probes: Vec<f64> = match std::env::var("PROBES") {
         Ok(v) => v.split(',').map(|s| s.parse().unwrap()).collect(),
         Err(_) => (1..8).map(|k| k as f64 * l / 8.0).collect(),

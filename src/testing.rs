@@ -225,49 +225,29 @@ y = [{y0:?}, {y1:?}]
     }
 }
 
-/// The wave-absorption channel (issue 11; `scheme::absorption`): still water 1 deep in a
-/// channel `length` long (inlet at rest on the left with a fixed level, outlet on the
-/// right, bed, free surface, g = 1, Re = 1000), absorption layers `inlet_layer` and
-/// `outlet_layer` long (0: none; `outlet_keys` is appended inside the outlet's
-/// absorption table, e.g. `, velocity = false`), spacing `dx`, to `t_end`. Lay the
+/// The wave-absorption channel (issue 11; `scheme::absorption`): the [`open_channel`]
+/// `length` long, still, with a fixed inlet level, Re = 1000, spacing `dx`, to `t_end`,
+/// and absorption layers `inlet_layer` and `outlet_layer` long (0: none; `outlet_keys`
+/// is appended inside the outlet's absorption table, e.g. `, velocity = false`). Lay the
 /// pulse with [`long_wave_pulse`].
 pub fn wave_channel(
     length: f64,
     dx: f64,
-    layers: [f64; 2],
+    [inlet_layer, outlet_layer]: [f64; 2],
     outlet_keys: &str,
     t_end: f64,
-) -> String {
-    let [lin, lout] = layers;
-    format!(
-        r#"name = "wave-channel"
-[domain]
-x = [0.0, {length:?}]
-y = [0.0, 1.5]
-left = "inlet"
-right = "outlet"
-bottom = "wall"
-top = "open"
-[[fluid]]
-x = [0.0, {length:?}]
-y = [0.0, 1.0]
-[physics]
-re = 1000.0
-gravity = [0.0, -1.0]
-initial_pressure = "hydrostatic"
-reference_velocity = 1.0
-[resolution]
-dx = {dx:?}
-[time]
-t_end = {t_end:?}
-[inlet]
-velocity = 0.0
-moving_level = false
-absorption = {{ length = {lin:?} }}
-[outlet]
-absorption = {{ length = {lout:?}{outlet_keys} }}
-"#
-    )
+) -> crate::config::Case {
+    let tables = format!(
+        "[inlet]\nvelocity = 0.0\nmoving_level = false\n\
+         absorption = {{ length = {inlet_layer:?} }}\n\
+         [outlet]\nabsorption = {{ length = {outlet_layer:?}{outlet_keys} }}\n"
+    );
+    let mut case = crate::config::parse_case(&open_channel(length, false, &tables), "wave.toml")
+        .expect("the wave channel is a valid case");
+    case.physics.re = 1000.0;
+    case.resolution.dx = dx;
+    case.time.t_end = t_end;
+    case
 }
 
 /// A right-going long-wave pulse on still water of depth 1 (g = 1) laid out in `p`: the

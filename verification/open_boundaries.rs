@@ -641,11 +641,8 @@ fn a_long_wave_is_absorbed_by_the_outlet_layer() {
     use isph::testing::{wave_channel, wave_channel_series};
     let (pulse, probe, every, t_end) = ([0.05, 1.5, 5.0], [8.0], 0.25, 16.0);
     let run = |length: f64, keys: &str| -> Vec<f64> {
-        let case = parse_case(
-            &wave_channel(length, 0.1, [0.0, 6.0], keys, t_end),
-            "w.toml",
-        );
-        let series = wave_channel_series(case.unwrap(), pulse, &probe, every);
+        let case = wave_channel(length, 0.1, [0.0, 6.0], keys, t_end);
+        let series = wave_channel_series(case, pulse, &probe, every);
         series.iter().map(|e| e[0]).collect()
     };
     let incident = run(24.0, "");
