@@ -31,21 +31,8 @@ fn main() {
     for k in 0..=steps {
         let dt = sim.time_step();
         let reorder = sim.step.is_multiple_of(isph::scheme::REORDER_INTERVAL);
-        let mut s = State {
-            particles: &mut sim.particles,
-            lists: &mut sim.lists,
-            grid: &mut sim.grid,
-            geo: &mut sim.geo,
-            normal: &mut sim.normal,
-        };
-        let ctx = StepContext {
-            case: &sim.case,
-            params: &sim.params,
-            period: &sim.period,
-            open: &sim.open,
-            lanes: &sim.lanes,
-            dt,
-        };
+        let (step, t) = (sim.step, sim.t);
+        let (_, mut s, ctx) = sim.parts(dt);
         if reorder {
             b.reorder(&mut s, &ctx);
         }
@@ -67,7 +54,7 @@ fn main() {
             }
             b.dummies(&mut s, &ctx);
             let base = s.particles.clone();
-            println!("probe at step {} t {:.4} dt {:.3e}", sim.step, sim.t, dt);
+            println!("probe at step {step} t {t:.4} dt {dt:.3e}");
             probe(&mut b, &mut s, &ctx, &base, iters);
             return;
         }

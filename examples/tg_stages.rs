@@ -8,7 +8,7 @@
 
 use isph::config::parse_case;
 use isph::particles::{Kind, Particles};
-use isph::scheme::{Backend, CpuBackend, Simulation, State, StepContext};
+use isph::scheme::{Backend, CpuBackend, Simulation, StepContext};
 use std::f64::consts::PI;
 
 fn amplitude(p: &Particles) -> f64 {
@@ -53,21 +53,7 @@ fn main() {
     while sim.t < t_end - 1e-12 {
         let dt = sim.time_step();
         let reorder = sim.step.is_multiple_of(isph::scheme::REORDER_INTERVAL);
-        let mut s = State {
-            particles: &mut sim.particles,
-            lists: &mut sim.lists,
-            grid: &mut sim.grid,
-            geo: &mut sim.geo,
-            normal: &mut sim.normal,
-        };
-        let ctx = StepContext {
-            case: &sim.case,
-            params: &sim.params,
-            period: &sim.period,
-            open: &sim.open,
-            lanes: &sim.lanes,
-            dt,
-        };
+        let (_, mut s, ctx) = sim.parts(dt);
         if reorder {
             b.reorder(&mut s, &ctx);
         }

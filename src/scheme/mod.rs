@@ -284,8 +284,9 @@ impl Simulation {
         sim
     }
 
-    /// The backend, the state it steps and the context of a step of length `dt`.
-    fn parts(&mut self, dt: f64) -> (&mut dyn Backend, State<'_>, StepContext<'_>) {
+    /// The backend, the state it steps and the context of a step of length `dt` (public
+    /// for the stage-by-stage tools in `examples/`, which step their own backend).
+    pub fn parts(&mut self, dt: f64) -> (&mut dyn Backend, State<'_>, StepContext<'_>) {
         let state = State {
             particles: &mut self.particles,
             lists: &mut self.lists,
