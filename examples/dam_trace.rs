@@ -46,6 +46,7 @@ fn main() {
             open: &sim.open,
             lanes: &sim.lanes,
             dt,
+            verlet: false,
         };
         if reorder {
             b.reorder(&mut s, &ctx);

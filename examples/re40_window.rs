@@ -10,7 +10,7 @@
 //! spread that a round-off-sized change of the step alone makes.
 //!
 //! `cargo run --release --example re40_window -- DX HEIGHT UPSTREAM DOWNSTREAM T_END WINDOW [CFL_EPS]`
-//! prints one JSON line. It uses only the library calls that `validate::run_one` uses, so it
+//! prints one JSON line; `INTEGRATOR=verlet` runs the velocity-Verlet step. It uses only the library calls that `validate::run_one` uses, so it
 //! builds unchanged against older commits (the baseline e3c8a2d).
 use isph::config::parse_case;
 use isph::diagnostics::wake;
@@ -29,7 +29,17 @@ fn main() {
     );
     let (dx, h, up, down, t_end, window) = (a[0], a[1], a[2], a[3], a[4], a[5]);
     let eps = a.get(6).copied().unwrap_or(0.0);
-    let mut case = parse_case(isph::validate::RE40, "cylinder-re40.toml").expect("case");
+    // INTEGRATOR=verlet: the second-order step (`[time] integrator`), by text so that this
+    // still builds against commits that lack the key.
+    let text = match std::env::var("INTEGRATOR").as_deref() {
+        Ok(name) => isph::validate::RE40.replacen(
+            "[time]\n",
+            &format!("[time]\nintegrator = \"{name}\"\n"),
+            1,
+        ),
+        Err(_) => isph::validate::RE40.to_string(),
+    };
+    let mut case = parse_case(&text, "cylinder-re40.toml").expect("case");
     case.resolution.dx = dx;
     case.time.t_end = t_end;
     case.time.cfl *= 1.0 + eps;

@@ -26,6 +26,10 @@ fn main() {
     case.time.t_end = t_end;
     case.shifting.enabled = shift;
     case.rhie_chow.enabled = rc;
+    // INTEGRATOR=verlet: the second-order step (`[time] integrator`).
+    if std::env::var("INTEGRATOR").as_deref() == Ok("verlet") {
+        case.time.integrator = isph::config::Integrator::Verlet;
+    }
     let mut sim = Simulation::new(case);
     let nu = sim.params.nu;
     let mut prev = 0.0;

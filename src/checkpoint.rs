@@ -245,6 +245,10 @@ fn particles_consistent(p: &Particles) -> bool {
         p.id.len(),
         p.lane.len(),
         p.dp.len(),
+        p.ax.len(),
+        p.ay.len(),
+        p.amx.len(),
+        p.amy.len(),
     ];
     lens.iter().all(|&l| l == n)
         && p.link

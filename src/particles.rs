@@ -92,6 +92,14 @@ pub struct Particles {
     /// initial guess: consecutive increments are close, so the solve starts nearer its
     /// answer than from zero.
     pub dp: Vec<f64>,
+    /// The particle's acceleration at the start of the step, extrapolated from its last two
+    /// step-mean accelerations (`scheme::positions`, the second-order integrator); 0 where
+    /// there is no history yet.
+    pub ax: Vec<f64>,
+    pub ay: Vec<f64>,
+    /// The particle's mean acceleration over the last step, (u^{n} - u^{n-1}) / dt.
+    pub amx: Vec<f64>,
+    pub amy: Vec<f64>,
 }
 
 impl Particles {
@@ -122,6 +130,10 @@ impl Particles {
         self.id.push(i as u32);
         self.lane.push(NO_LINK);
         self.dp.push(0.0);
+        self.ax.push(0.0);
+        self.ay.push(0.0);
+        self.amx.push(0.0);
+        self.amy.push(0.0);
         i
     }
 
@@ -146,6 +158,10 @@ impl Particles {
         self.id.push(src.id[i]);
         self.lane.push(src.lane[i]);
         self.dp.push(src.dp[i]);
+        self.ax.push(src.ax[i]);
+        self.ay.push(src.ay[i]);
+        self.amx.push(src.amx[i]);
+        self.amy.push(src.amy[i]);
         k
     }
 
@@ -192,6 +208,10 @@ impl Particles {
         perm(&mut self.id, order, u32s);
         perm(&mut self.lane, order, u32s);
         perm(&mut self.dp, order, f64s);
+        perm(&mut self.ax, order, f64s);
+        perm(&mut self.ay, order, f64s);
+        perm(&mut self.amx, order, f64s);
+        perm(&mut self.amy, order, f64s);
         for l in self.link.iter_mut() {
             if *l != NO_LINK {
                 *l = inverse[*l as usize];

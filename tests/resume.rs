@@ -443,6 +443,28 @@ fn unstable_case_is_diagnosed_and_keeps_its_last_good_checkpoint() {
     fs::remove_dir_all(&dir).unwrap();
 }
 
+/// The tiny tank with the velocity-Verlet step (`[time] integrator`): its acceleration
+/// record (two vectors a particle, kept through the reorderings) travels in the
+/// checkpoint, so a run killed after a checkpoint resumes to the same outputs byte for
+/// byte. Fails if the record were left out (the resumed step would start without it).
+#[test]
+fn verlet_run_resumes_bit_identically() {
+    let dir = temp_dir("verlet");
+    let text = tiny().replacen("[time]\n", "[time]\nintegrator = \"verlet\"\n", 1);
+    assert!(text.contains("integrator = \"verlet\""), "{text}");
+    let case = case_file(&dir, "tiny.toml", &text);
+    let reference = dir.join("reference");
+    assert_exit(
+        &isph(&["run", arg(&case), "--out", arg(&reference), "-q"]),
+        0,
+    );
+    let out = dir.join("run");
+    kill_after_checkpoint(&case, &out, 30, 60);
+    assert_exit(&isph(&["run", "--resume", arg(&out), "-q"]), 0);
+    assert_same_outputs(&reference, &out);
+    fs::remove_dir_all(&dir).unwrap();
+}
+
 /// The tiny tank with the outputs of issue 11 item 6: two surface probes (`surface.csv`),
 /// a vorticity grid with every frame and snapshot pictures at t = 0 and 0.5.
 fn tiny_with_probes() -> String {

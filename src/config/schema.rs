@@ -396,6 +396,28 @@ pub struct Time {
     /// Stop after this many steps even before t_end (0: no limit).
     #[serde(default)]
     pub max_steps: usize,
+    /// The time integration of the step (`scheme::positions`): the paper's (eqs. 9, 14,
+    /// first order in dt) or the second-order velocity-Verlet form.
+    #[serde(default)]
+    pub integrator: Integrator,
+}
+
+/// `[time] integrator`.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Integrator {
+    /// Section 2.5 as printed: x* = x^n + dt u^n (eq. 9), the whole pressure impulse
+    /// dt grad p^{n+1} from the projection at x*, x^{n+1} = x^n + dt (u^n + u^{n+1})/2
+    /// (eq. 14). First order in dt: the velocity is carried along the chord and projected
+    /// once, which loses O(dt^2) of a vortex's amplitude per step (README, method notes).
+    #[default]
+    Paper,
+    /// Velocity Verlet with a projected acceleration: x^{n+1} = x^n + dt u^n +
+    /// dt^2/2 a^n, u^{n+1} = u^n + dt/2 (a^n + a^{n+1}), a^n extrapolated from the
+    /// particle's last two step-mean accelerations, a^{n+1} = nu lap u - grad p^{n+1} + g
+    /// at x^{n+1} from the implicit viscous solve and the projection there. Second order
+    /// in dt; the first step is the paper's.
+    Verlet,
 }
 
 pub fn default_cfl() -> f64 {

@@ -942,3 +942,29 @@ fn absorption_keys_default_to_the_absorbing_layer_and_the_inlet_needs_its_veloci
     assert_eq!(e.key, "inlet.absorption.velocity");
     assert!(e.allowed.contains("for the outlet layer"), "{e}");
 }
+
+/// `[time] integrator`: the paper's step by default, "verlet" on request, a misspelling
+/// named at its key; zones with the Verlet step are refused at `time.integrator` (split
+/// and merged particles carry no acceleration record).
+#[test]
+fn integrator_option() {
+    assert_eq!(
+        parse_case(&tank(), "tank.toml").unwrap().time.integrator,
+        Integrator::Paper
+    );
+    let case = parse_case(
+        &edited("t_end = 1.0\n", "t_end = 1.0\nintegrator = \"verlet\"\n"),
+        "tank.toml",
+    )
+    .unwrap();
+    assert_eq!(case.time.integrator, Integrator::Verlet);
+    let err = bad("t_end = 1.0\n", "t_end = 1.0\nintegrator = \"leapfrog\"\n");
+    assert_eq!(err.key, "time.integrator");
+    let zoned = include_str!("../../validation/cylinder-re40-zones.toml");
+    assert!(parse_case(zoned, "zoned.toml").is_ok());
+    let text = zoned.replacen("[time]\n", "[time]\nintegrator = \"verlet\"\n", 1);
+    assert_ne!(text, zoned, "the zoned case has a [time] table");
+    let err = parse_case(&text, "zoned.toml").unwrap_err();
+    assert_eq!(err.key, "time.integrator");
+    assert!(err.allowed.contains("zones need"), "{err}");
+}

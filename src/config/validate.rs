@@ -780,6 +780,16 @@ impl Checker<'_, '_> {
     /// moved to their lattices, and reported at the zone as written.
     fn zones(&self) -> Check {
         use crate::zones::{level_h, nest_margin, side_needs_margin, Layout};
+        // Split and merged particles are born without the acceleration record the
+        // velocity-Verlet step carries (`scheme::refine` interpolates u, v and p only).
+        self.ensure(
+            self.case.zones.is_empty()
+                || self.case.time.integrator != crate::config::Integrator::Verlet,
+            "time.integrator",
+            "\"verlet\" (with [[zones]])".into(),
+            "zones need integrator = \"paper\" for now: particles born by splitting and \
+             merging carry no acceleration record",
+        )?;
         let case = self.case;
         if case.zones.is_empty() {
             return Ok(());

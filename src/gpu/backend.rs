@@ -199,7 +199,8 @@ impl GpuBackend {
             x: &near.x,
             y: &near.y,
             dp: &bdp,
-            dt: ctx.dt,
+            // The correction's impulse acts over dt, or dt/2 in the velocity-Verlet step.
+            dt: ctx.implicit_dt(),
             gravity: [ctx.params.gx, ctx.params.gy],
             period: ctx.period,
         };

@@ -62,9 +62,24 @@ pub struct StepContext<'a> {
     /// Inlet lane heights (by lane index).
     pub lanes: &'a [f64],
     pub dt: f64,
+    /// This step takes the velocity-Verlet form (`[time] integrator = "verlet"`, after
+    /// the first step): half the impulse from the start-of-step acceleration, half from
+    /// the implicit stages.
+    pub verlet: bool,
 }
 
 impl StepContext<'_> {
+    /// The time over which the implicit stages (viscous solve, projection, correction)
+    /// act: dt, or dt/2 in the velocity-Verlet step (the other half of the impulse is the
+    /// start-of-step acceleration's).
+    pub fn implicit_dt(&self) -> f64 {
+        if self.verlet {
+            0.5 * self.dt
+        } else {
+            self.dt
+        }
+    }
+
     /// Stopping rule of the linear solves.
     pub fn solver_options(&self) -> SolverOptions {
         SolverOptions {

@@ -120,7 +120,7 @@ impl Backend for CpuBackend {
 
     fn intermediate_positions(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
         self.work.start.save(s.particles);
-        positions::intermediate_position(s.particles, ctx.period, ctx.dt);
+        positions::intermediate_position(s.particles, ctx.period, ctx.dt, ctx.verlet);
     }
 
     fn neighbours(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
@@ -212,7 +212,14 @@ impl Backend for CpuBackend {
             lists: s.lists,
             geo: s.geo,
         };
-        pressure::correct(s.particles, nb, ctx.dt, &w.dp, &mut w.gx, &mut w.gy);
+        pressure::correct(
+            s.particles,
+            nb,
+            ctx.implicit_dt(),
+            &w.dp,
+            &mut w.gx,
+            &mut w.gy,
+        );
         self.dummies(s, ctx);
     }
 
@@ -227,7 +234,11 @@ impl Backend for CpuBackend {
     }
 
     fn final_positions(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
-        positions::final_position(s.particles, ctx.period, ctx.dt, &self.work.start);
+        let start = &self.work.start;
+        positions::final_position(s.particles, ctx.period, ctx.dt, start, ctx.verlet);
+        if ctx.case.time.integrator == crate::config::Integrator::Verlet {
+            positions::record_acceleration(s.particles, ctx.dt, start, !ctx.verlet);
+        }
     }
 
     fn shifting(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {

@@ -301,6 +301,7 @@ impl Simulation {
             open: &self.open,
             lanes: &self.lanes,
             dt,
+            verlet: self.case.time.integrator == crate::config::Integrator::Verlet && self.step > 0,
         };
         (self.backend.as_mut(), state, ctx)
     }

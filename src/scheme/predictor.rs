@@ -32,7 +32,10 @@ pub struct PredictorVectors<'a> {
     pub ws: [&'a mut BicgstabWorkspace; 2],
 }
 
-/// Eq. (10): (I - dt nu lap) u* = u^n + dt (-grad p^n + g), for fluid particles, with
+/// Eq. (10): (I - dt nu lap) u* = u^n + dt (-grad p^n + g), for fluid particles (in the
+/// velocity-Verlet step, `[time] integrator`: (I - dt/2 nu lap) u* = u^n + dt/2 a^n +
+/// dt/2 (-grad p^n + g), the other half of the impulse being the particle's
+/// start-of-step acceleration a^n), with
 /// the case's Laplacian (`[operators] laplacian`) and no-slip walls through the Morris extrapolation
 /// (`boundary::no_slip_beta`). Non-fluid rows are identities (walls at rest).
 pub fn predictor(
@@ -43,7 +46,10 @@ pub fn predictor(
     work: &mut ViscousWork,
     vecs: PredictorVectors<'_>,
 ) -> Result<[SolveStats; 2], StepError> {
-    let (pr, dt) = (ctx.params, ctx.dt);
+    // The implicit part acts over dt, or dt/2 in the velocity-Verlet step, whose other
+    // half of the impulse is the start-of-step acceleration a^n (explicit).
+    let (pr, dt) = (ctx.params, ctx.implicit_dt());
+    let half_step = 0.5 * ctx.dt;
     let PredictorVectors {
         gpx,
         gpy,
@@ -95,10 +101,10 @@ pub fn predictor(
                      rhs: &mut [f64],
                      sol: &mut [f64],
                      ws: &mut BicgstabWorkspace| {
-        let (f, gp, g, which) = if c == 0 {
-            (&pp.u, gpx, pr.gx, Solve::ViscousU)
+        let (f, gp, g, acc, which) = if c == 0 {
+            (&pp.u, gpx, pr.gx, &pp.ax, Solve::ViscousU)
         } else {
-            (&pp.v, gpy, pr.gy, Solve::ViscousV)
+            (&pp.v, gpy, pr.gy, &pp.ay, Solve::ViscousV)
         };
         rhs.par_iter_mut().enumerate().for_each(|(i, r)| {
             *r = if pp.kind[i] == Kind::Fluid {
@@ -109,7 +115,12 @@ pub fn predictor(
                     .filter(|q| known_velocity(pp.kind[q.j as usize]))
                     .map(|q| k * operators::laplacian_coeff(geo, i, q, &pp.vol) * f[q.j as usize])
                     .sum();
-                f[i] + dt * (-gp[i] + g) + known
+                let start = if ctx.verlet {
+                    f[i] + half_step * acc[i]
+                } else {
+                    f[i]
+                };
+                start + dt * (-gp[i] + g) + known
             } else {
                 f[i]
             };

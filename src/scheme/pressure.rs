@@ -201,7 +201,8 @@ pub fn pressure_increment(
     vecs: PressureVectors<'_>,
 ) -> Result<SolveStats, StepError> {
     let Near { lists, geo } = near;
-    let dt = ctx.dt;
+    // The projection's impulse acts over dt, or dt/2 in the velocity-Verlet step.
+    let dt = ctx.implicit_dt();
     let PressureVectors {
         gpx,
         gpy,
