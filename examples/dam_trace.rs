@@ -8,7 +8,7 @@
 //! below y < dx and the stage split of that displacement. With TRACK: SCAN=1 prints the
 //! free-surface scan's inputs for the particle (lambda, kernel-sum normal, neighbours
 //! in Marrone's umbrella); WDIV=1 the plain and Rhie-Chow divergences of u* on the wall
-//! rows beside it and its own term in them; DUMPID=STEP its neighbourhood at that step
+//! rows beside it and its own term in them, and on its own row; DUMPID=STEP its neighbourhood at that step
 //! as test literals (x/dx, y/dx, kind, previous colour). BOX=x0,x1,y0,y1 lists the
 //! fluid particles in a box each step (flag, lambda, neighbour counts, p^n).
 
@@ -214,6 +214,10 @@ fn main() {
         }
         b.shifting(&mut s, &ctx);
         let s5 = snap(s.particles);
+        // As `Simulation::advance` (open channels: without these an outlet particle
+        // reads as leaving the domain; the inlet level is not adjusted here).
+        b.absorption(&mut s, &ctx);
+        b.open_boundary_transfer(&mut s, &ctx);
         let chk = b.check_positions(&mut s, &ctx);
         let p = &*s.particles;
         let nb_desc = |i: usize| {
@@ -538,4 +542,12 @@ fn wall_div(s: &State<'_>, ctx: &StepContext<'_>, id: i64) {
         ));
     }
     println!("   walls of {id}: {}", out.join("; "));
+    // Its own row: the Rhie-Chow filter's part is rc - div (issue 11: at the front
+    // stagnation point it cancels the approach, README "The stagnation point").
+    println!(
+        "   row of {id}: div {:.3e} rc {:.3e} filter {:.3e}",
+        plain[i] / ctx.dt,
+        rc[i] / ctx.dt,
+        (rc[i] - plain[i]) / ctx.dt
+    );
 }

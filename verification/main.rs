@@ -7,3 +7,4 @@ mod free_surface;
 mod open_boundaries;
 mod operators;
 mod solver;
+mod stagnation;
