@@ -7,4 +7,5 @@ mod free_surface;
 mod open_boundaries;
 mod operators;
 mod solver;
+mod stagnation;
 mod time_integration;
