@@ -27,12 +27,20 @@ fn particles() -> u32 {
     return arrayLength(&row) - 1u;
 }
 
-// operators::inv_sym: G = M^-1 for symmetric M, or M's scalar inverse 2/tr M when
-// det M <= SINGULAR tr^2 (or NaN: a comparison with NaN is false, so !(det > ..) holds).
+// operators::is_singular: det M <= SINGULAR tr^2, or NaN (a comparison with NaN is
+// false, so !(det > ..) holds).
+fn is_singular(m0: f64, m1: f64, m2: f64) -> bool {
+    let det = m0 * m2 - m1 * m1;
+    let tr = m0 + m2;
+    return !(det > SINGULAR * tr * tr);
+}
+
+// operators::inv_sym: G = M^-1 for symmetric M, or M's scalar inverse 2/tr M where M
+// is singular (is_singular).
 fn inv_sym(m0: f64, m1: f64, m2: f64) -> array<f64, 3> {
     let det = m0 * m2 - m1 * m1;
     let tr = m0 + m2;
-    if !(det > SINGULAR * tr * tr) {
+    if is_singular(m0, m1, m2) {
         var s = 1.0lf;
         if tr > 0.0lf {
             s = 2.0lf / tr;

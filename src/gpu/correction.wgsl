@@ -1,6 +1,7 @@
 // correction_matrices: operators::correction_matrices (eq. 4; Schwaiger's L_i of
 // eq. 5 as corrected there): M_i = sum_j x_ij (x) grad_i W_ij V_j, G_i = M_i^-1,
-// b_i = G_i sum_j grad_i W_ij V_j, L_i = 2 / sum_j F V (1 - b_i . x_ij) |x_ij|^2.
+// b_i = G_i sum_j grad_i W_ij V_j (0 where M_i is singular),
+// L_i = 2 / sum_j F V (1 - b_i . x_ij) |x_ij|^2.
 @group(0) @binding(4) var<storage, read_write> out_m: array<f64>;
 @group(0) @binding(5) var<storage, read_write> out_g: array<f64>;
 @group(0) @binding(6) var<storage, read_write> out_b: array<f64>;
@@ -28,8 +29,15 @@ fn correction_matrices(@builtin(global_invocation_id) id: vec3<u32>) {
         ay += w * dy;
     }
     let g = inv_sym(m0, m1, m2);
-    let bx = g[0] * ax + g[1] * ay;
-    let by = g[1] * ax + g[2] * ay;
+    // The CPU's: no first-order correction where M_i is singular (b = 0): from the
+    // fallback G a lone neighbour would get b . x_ij = 2 and the anti-diffusive
+    // Laplacian weight -w (verification/free_surface.rs, a_lone_pair_diffuses).
+    var bx = 0.0lf;
+    var by = 0.0lf;
+    if !is_singular(m0, m1, m2) {
+        bx = g[0] * ax + g[1] * ay;
+        by = g[1] * ax + g[2] * ay;
+    }
     var s = 0.0lf;
     for (var k = row[i]; k < row[i + 1u]; k++) {
         let dx = pair[3u * k];

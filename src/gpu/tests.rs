@@ -245,6 +245,51 @@ fn correction_matrices_match_the_cpu() {
     check("L", &got.lap_l, &cpu.lap_l, &bl);
 }
 
+/// Two splash particles 0.33 dx apart with no other neighbour (the CPU's
+/// `a_lone_pair_diffuses`, verification/free_surface.rs): M_i is singular, and
+/// `correction.wgsl` keeps the CPU's b_i = 0 there, so the device Laplacian's weight on
+/// u_j - u_i is positive (diffusive). With b_i from the fallback G_i = (2/tr M) I,
+/// b_i . x_ij = 2 and the weight is -w: the row's sign flips. Exact zeros on both
+/// sides; the Laplacian's sign only (its value is the CPU's to the bound of
+/// `laplacian_matches_the_cpu`).
+#[test]
+fn a_lone_pair_has_no_first_order_correction() {
+    let Some(gpu) = gpu_or_skip("a_lone_pair_has_no_first_order_correction") else {
+        return;
+    };
+    let (dx, h) = (0.02, 0.026);
+    let mut p = crate::particles::Particles::default();
+    p.push(crate::particles::Kind::Fluid, 0.0, 0.0, dx * dx, h);
+    p.push(
+        crate::particles::Kind::Fluid,
+        0.08 * dx,
+        0.32 * dx,
+        dx * dx,
+        h,
+    );
+    let period = Periodicity::none();
+    let grid = CellGrid::build(&p.x, &p.y, 2.0 * h, &period);
+    let mut host = NeighbourLists::default();
+    crate::neighbours::build_lists(&p, &grid, &period, &mut host);
+    let mut cpu = Geometry::default();
+    operators::correction_matrices(&p.vol, &host, &mut cpu);
+    let lists = DeviceLists::upload(gpu, &host);
+    let vol = gpu.upload_f64("vol", &p.vol);
+    let ops = Operators::new(gpu).unwrap();
+    let geo = ops.correction_matrices(gpu, &lists, &vol).unwrap();
+    let got = geo.download(gpu);
+    let u = [0.0, 1.0];
+    let ub = gpu.upload_f64("u", &u);
+    let lap = gpu.download_f64(&ops.laplacian(gpu, &lists, &vol, &geo, &ub).unwrap(), 2);
+    for i in 0..2 {
+        assert_eq!(host.of(i).len(), 1);
+        assert_eq!(cpu.b[i], [0.0, 0.0], "the CPU's row {i}");
+        assert_eq!(got.b[i], [0.0, 0.0], "row {i}: b on the device");
+        // u_j - u_i = +-1: the Laplacian has its sign.
+        assert!(lap[i] * (u[1 - i] - u[i]) > 0.0, "row {i}: {}", lap[i]);
+    }
+}
+
 /// A smooth field with no symmetry the lattice could hide a wrong index behind.
 pub(super) fn field(x: f64, y: f64) -> f64 {
     (3.0 * x + 0.5).sin() * (2.0 * y - 0.3).cos() + x * x - 0.7 * y
