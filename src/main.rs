@@ -65,7 +65,8 @@ checkpoint is kept; summary.json says why), 130/143 interrupted by SIGINT/SIGTER
 const VERIFY_EXAMPLES: &str = "\
 Examples:
   isph verify
-  isph verify --json verification.json";
+  isph verify --json verification.json
+  isph verify --backend gpu            the same table from the GPU kernels (f64 adapter)";
 
 /// Incompressible SPH (ISPH) for flow past a cylinder between a plane wall and a free surface.
 #[derive(Debug, Parser)]
@@ -246,6 +247,11 @@ struct VerifyArgs {
     /// Also write the table's rows (errors at every dx, observed order) as JSON to FILE.
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
+    /// Which operators compute the table: `cpu`, or `gpu` (the WGSL kernels on an f64
+    /// GPU adapter, software drivers too; an error without one; the Fatehi-Manzari rows,
+    /// not on the device, are left out) or `auto` (as `isph run`) [default: cpu].
+    #[arg(long, value_name = "NAME")]
+    backend: Option<isph::config::BackendChoice>,
 }
 
 fn main() -> ExitCode {
@@ -724,7 +730,35 @@ fn finished_line(s: &RunSummary, out: &Path) -> String {
 /// `isph verify`: the operator convergence table of [`isph::verify`] on stdout, and with
 /// `--json FILE` its rows as JSON.
 fn verify(args: VerifyArgs) -> ExitCode {
-    let rows = isph::verify::run_verification();
+    let choice = args.backend.unwrap_or(isph::config::BackendChoice::Cpu);
+    let selection = match isph::scheme::select(choice) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let rows = if selection.info.name == "gpu" {
+        match isph::verify::run_verification_gpu() {
+            Ok(rows) => {
+                let adapter = selection.info.adapter.as_deref().unwrap_or("?");
+                eprintln!(
+                    "isph: verify on the GPU kernels, {adapter}; the Fatehi-Manzari rows \
+                     are not on the device and are left out"
+                );
+                rows
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::from(2);
+            }
+        }
+    } else {
+        if !selection.reason.is_empty() {
+            eprintln!("isph: verify on the CPU ({})", selection.reason);
+        }
+        isph::verify::run_verification()
+    };
     print!("{}", isph::verify::format_table(&rows));
     if let Some(path) = &args.json {
         if let Err(e) = isph::io::write_json_atomic(path, &rows) {

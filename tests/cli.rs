@@ -957,3 +957,149 @@ fn bench_prints_a_row_per_size_and_refuses_bad_sizes() {
     assert_exit(&o, 2);
     assert!(stderr(&o).contains("--steps"), "{}", stderr(&o));
 }
+
+/// (operator, lattice, field) of a table row as JSON.
+fn row_key(r: &serde_json::Value) -> (String, String, String) {
+    let s = |k: &str| r[k].as_str().unwrap().to_string();
+    (s("operator"), s("lattice"), s("field"))
+}
+
+/// A JSON array of numbers.
+fn floats(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
+/// `isph verify --backend gpu` (issue 12): the operator table from the GPU kernels is
+/// the CPU's table to round-off. Each entry (l2 and linf error at each dx) is compared
+/// with the CPU's within `isph::verify::roundoff_bounds` (the bound derived there from
+/// the CPU's terms: the two backends evaluate the same sums, and may round differently);
+/// the observed orders within what those bounds allow of a least-squares slope; rows
+/// exact on one backend are exact on the other. Every CPU row is there but the
+/// Fatehi-Manzari Laplacian's (no kernel yet).
+///
+/// Without an adapter with f64 shaders the test checks the plain refusal (exit 2, the
+/// reason named) and says on stderr that the comparison was skipped; with
+/// `ISPH_REQUIRE_GPU=1` (CI, on Mesa's lavapipe) it fails instead.
+#[test]
+fn verify_gpu_table_matches_the_cpu_within_round_off() {
+    use std::io::Write;
+    let dir = temp_dir("verify-gpu");
+    let (cpu_json, gpu_json) = (dir.join("cpu.json"), dir.join("gpu.json"));
+    assert_exit(&isph(&["verify", "--json", arg(&cpu_json)], &dir), 0);
+    let o = isph(
+        &["verify", "--backend", "gpu", "--json", arg(&gpu_json)],
+        &dir,
+    );
+    let err = stderr(&o);
+    if o.status.code() == Some(2) && err.lines().any(|l| l.starts_with("error: backend `gpu`")) {
+        // The refusal: plain, before any table.
+        assert!(
+            err.contains("f64") || err.contains("without the `gpu` feature"),
+            "{err}"
+        );
+        assert!(o.stdout.is_empty() && !gpu_json.exists());
+        if std::env::var_os("ISPH_REQUIRE_GPU").is_some_and(|v| v != "0") {
+            panic!(
+                "ISPH_REQUIRE_GPU is set but `isph verify --backend gpu` found no adapter: {err}"
+            );
+        }
+        let _ = writeln!(
+            std::io::stderr(),
+            "GPU test verify_gpu_table_matches_the_cpu_within_round_off: SKIPPED: {err}"
+        );
+        fs::remove_dir_all(&dir).unwrap();
+        return;
+    }
+    assert_exit(&o, 0);
+    assert!(err.contains("isph: verify on the GPU kernels, "), "{err}");
+    let read = |p: &std::path::Path| -> Vec<serde_json::Value> {
+        serde_json::from_str::<serde_json::Value>(&fs::read_to_string(p).unwrap())
+            .unwrap()
+            .as_array()
+            .unwrap()
+            .clone()
+    };
+    let (cpu, gpu) = (read(&cpu_json), read(&gpu_json));
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(table.lines().count(), gpu.len() + 1, "{table}");
+    let fm = "laplacian-fatehi-manzari";
+    let want: Vec<_> = cpu.iter().map(row_key).filter(|k| k.0 != fm).collect();
+    let got: Vec<_> = gpu.iter().map(row_key).collect();
+    assert_eq!(
+        got, want,
+        "the GPU table has the CPU's rows, in order, but the FM rows"
+    );
+
+    let ops = [
+        isph::verify::Operator::Gradient,
+        isph::verify::Operator::Divergence,
+        isph::verify::Operator::Laplacian,
+        isph::verify::Operator::RhieChowDivergence,
+    ];
+    let bounds: Vec<serde_json::Value> = isph::verify::roundoff_bounds(&ops)
+        .iter()
+        .map(|b| serde_json::to_value(b).unwrap())
+        .collect();
+    let (mut worst, mut same, mut entries) = (0.0f64, 0, 0);
+    for g in &gpu {
+        let c = cpu.iter().find(|c| row_key(c) == row_key(g)).unwrap();
+        let b = bounds.iter().find(|b| row_key(b) == row_key(g)).unwrap();
+        assert_eq!(floats(&g["dx"]), floats(&c["dx"]), "{:?}", row_key(g));
+        for norm in ["l2", "linf"] {
+            let (gv, cv, bv) = (floats(&g[norm]), floats(&c[norm]), floats(&b[norm]));
+            for k in 0..cv.len() {
+                let d = (gv[k] - cv[k]).abs();
+                assert!(
+                    d <= bv[k],
+                    "{:?} {norm} at dx {}: gpu {:e} cpu {:e} differ by {d:e} > bound {:e}",
+                    row_key(g),
+                    floats(&c["dx"])[k],
+                    gv[k],
+                    cv[k],
+                    bv[k]
+                );
+                worst = worst.max(d / bv[k]);
+                same += usize::from(d == 0.0);
+                entries += 1;
+            }
+        }
+        // The order: the least-squares slope sum_k w_k ln l2_k with w_k = (x_k - mean)
+        // / sxx, x = ln dx, moves by at most sum |w_k| |d ln l2_k|, and |d ln l2_k| <=
+        // delta_k / (l2_k - delta_k) for delta_k = the l2 bound.
+        match (g["order"].as_f64(), c["order"].as_f64()) {
+            (None, None) => {}
+            (Some(go), Some(co)) => {
+                let x: Vec<f64> = floats(&c["dx"]).iter().map(|v| v.ln()).collect();
+                let mx = x.iter().sum::<f64>() / x.len() as f64;
+                let sxx: f64 = x.iter().map(|v| (v - mx) * (v - mx)).sum();
+                let (cl, bl) = (floats(&c["l2"]), floats(&b["l2"]));
+                let bound: f64 = (0..x.len())
+                    .map(|k| {
+                        assert!(bl[k] < cl[k], "{:?}: bound above the error", row_key(g));
+                        (x[k] - mx).abs() / sxx * bl[k] / (cl[k] - bl[k])
+                    })
+                    .sum();
+                assert!(
+                    (go - co).abs() <= bound,
+                    "{:?}: order {go} against the CPU's {co} (bound {bound:e})",
+                    row_key(g)
+                );
+            }
+            (go, co) => panic!(
+                "{:?}: order {go:?} on the GPU, {co:?} on the CPU",
+                row_key(g)
+            ),
+        }
+    }
+    let _ = writeln!(
+        std::io::stderr(),
+        "verify --backend gpu: {} rows, {entries} entries, {same} equal to the CPU's, \
+         largest |gpu - cpu| / bound = {worst:.3e}",
+        gpu.len()
+    );
+    fs::remove_dir_all(&dir).unwrap();
+}

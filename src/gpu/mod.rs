@@ -41,6 +41,7 @@
 //!   sparse solve, `correction` and `max_divergence`'s divergence on the device, the
 //!   other stages on the host through the CPU backend;
 //!   [`STAGES`] lists each stage and what it still needs.
+//! * [`verify`]: `isph verify --backend gpu`, the operator table on these kernels.
 
 pub mod amg;
 pub mod assembly;
@@ -59,6 +60,7 @@ mod tests_backend;
 mod tests_correct;
 #[cfg(test)]
 mod tests_stages;
+pub mod verify;
 
 use std::fmt;
 
