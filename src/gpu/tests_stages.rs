@@ -418,12 +418,15 @@ fn device_dot_is_deterministic_and_accurate() {
 
 /// The GPU BiCGStab with Jacobi and with the host-built AMG (device cycle) against the
 /// CPU's on the pressure system of a tank (walls, free surface) and of the periodic
-/// Taylor-Green vortex (pinned), from zero, tolerance 1e-8. The device's answer must meet the tolerance by the host's own
-/// residual |b - A x| / |b| (computed on the CPU from the downloaded x; the device
-/// computed its own residual in another rounding, which differs from the host's by at
-/// most 2 gamma(K + 1) (|b| + |A||x|) per row: that much slack, no more). Iterations
-/// are reported beside the CPU's with Jacobi and with its AMG (the preconditioner of
-/// the time step).
+/// Taylor-Green vortex (pinned), from zero, tolerance 1e-8. The device's answer must
+/// meet the tolerance by the host's own residual |b - A x| / |b| (computed on the CPU
+/// from the downloaded x; the device computed its own residual in another rounding,
+/// which differs from the host's by at most 2 gamma(K + 1) (|b| + |A||x|) per row: that
+/// much slack, no more). Every answer, the two devices' and the CPU's with Jacobi and
+/// AMG, is then compared with faer's sparse LU solution of the same system (the exact
+/// reference, [`Reference`]) to the bound that the stopping criterion and the
+/// condition number give. Iterations are reported beside the CPU's with Jacobi and
+/// with its AMG (the preconditioner of the time step).
 #[test]
 fn bicgstab_solves_the_pressure_system() {
     let Some(gpu) = gpu_or_skip("bicgstab_solves_the_pressure_system") else {
@@ -439,16 +442,121 @@ fn bicgstab_solves_the_pressure_system() {
     }
 }
 
+/// faer's sparse LU solution of a x = b (`linalg::DirectLu`), the exact reference of the
+/// iterative solves, with what the forward-error bound needs: |A^-1|_inf (the largest
+/// row sum of |A^-1|, from its n columns solved by the same LU) and the bound on the
+/// reference's own residual.
+///
+/// # The bound
+/// For any x, x - x* = A^-1 r with r = b - A x and x* the exact solution, so
+/// |x - x*|_inf <= |A^-1|_inf |r|_inf <= |A^-1|_inf |r|_2. A solve that stops by
+/// |r|_2 <= tol |b|_2 (the host's residual of its answer meeting the tolerance, to the
+/// slack of `device_solve`, 2 s with s_i = gamma(K + 1) (|b_i| + sum |a_ij x_j|), and the
+/// exact residual within s of the computed one) is within |A^-1|_inf (tol |b|_2 +
+/// 3 |s|_2) of x*; faer's
+/// answer x_f within |A^-1|_inf |r_f|_inf, r_f its residual computed here plus that
+/// computation's own rounding, s_i at x_f (Higham eq. 3.11).
+/// The two are within the sum of the two: relative to |x_f|_inf that is kappa_inf(A)
+/// (tol |b|_2 + ...) / (|A|_inf |x_f|_inf), kappa_inf = |A|_inf |A^-1|_inf. |A^-1|_inf
+/// is itself computed by the LU, to a relative kappa u: a first-order statement.
+pub(super) struct Reference {
+    pub x: Vec<f64>,
+    /// |A^-1|_inf.
+    pub inv_inf: f64,
+    /// kappa_inf(A) = |A|_inf |A^-1|_inf, for the log.
+    pub kappa: f64,
+    /// |x_f - x*|_inf <= this.
+    pub error: f64,
+}
+
+/// Per row: the rounding of a computed residual b - A x against the exact one,
+/// gamma(K + 1) (|b_i| + sum |a_ij x_j|) (K entries: K products, K sums).
+fn residual_slack(a: &CsrMatrix, b: &[f64], x: &[f64], i: usize) -> f64 {
+    let (lo, hi) = (a.row_ptr[i], a.row_ptr[i + 1]);
+    let ax: f64 = (lo..hi)
+        .map(|q| (a.values[q] * x[a.col_idx[q] as usize]).abs())
+        .sum();
+    gamma(hi - lo + 1) * (b[i].abs() + ax)
+}
+
+pub(super) fn reference(a: &CsrMatrix, b: &[f64]) -> Reference {
+    let n = a.n;
+    let lu = crate::linalg::DirectLu::new(a).unwrap();
+    let x = lu.solve(b);
+    let mut rows = vec![0.0; n];
+    let mut e = vec![0.0; n];
+    for j in 0..n {
+        e.fill(0.0);
+        e[j] = 1.0;
+        lu.solve_in_place(&mut e);
+        for (r, v) in rows.iter_mut().zip(&e) {
+            *r += v.abs();
+        }
+    }
+    let inv_inf = rows.iter().fold(0.0f64, |m, v| m.max(*v));
+    let a_inf = (0..n)
+        .map(|i| {
+            (a.row_ptr[i]..a.row_ptr[i + 1])
+                .map(|q| a.values[q].abs())
+                .sum::<f64>()
+        })
+        .fold(0.0f64, f64::max);
+    let mut r = vec![0.0; n];
+    a.residual(b, &x, &mut r);
+    let r_inf = (0..n)
+        .map(|i| r[i].abs() + residual_slack(a, b, &x, i))
+        .fold(0.0f64, f64::max);
+    Reference {
+        x,
+        inv_inf,
+        kappa: a_inf * inv_inf,
+        error: inv_inf * r_inf,
+    }
+}
+
+/// Assert that `x`, an answer whose host residual met `tol` (to the slack of
+/// `device_solve`), is within the bound of [`Reference`] of faer's solution; returns
+/// |x - x_f|_inf / bound.
+fn against_reference(
+    what: &str,
+    a: &CsrMatrix,
+    b: &[f64],
+    x: &[f64],
+    tol: f64,
+    r: &Reference,
+) -> f64 {
+    let n = a.n;
+    let norm = |v: &[f64]| v.iter().map(|a| a * a).sum::<f64>().sqrt();
+    let slack: Vec<f64> = (0..n).map(|i| residual_slack(a, b, x, i)).collect();
+    let mut res = vec![0.0; n];
+    a.residual(b, x, &mut res);
+    // The solver stopped on its own residual, within 2 slack of this one (as in
+    // `device_solve`); the exact residual is within 1 slack of this one: 3 in all.
+    assert!(
+        norm(&res) <= tol * norm(b) + 2.0 * norm(&slack),
+        "{what}: host residual {:e} above the tolerance",
+        norm(&res) / norm(b)
+    );
+    let bound = r.inv_inf * (tol * norm(b) + 3.0 * norm(&slack)) + r.error;
+    let d = (0..n).map(|i| (x[i] - r.x[i]).abs()).fold(0.0f64, f64::max);
+    assert!(
+        d <= bound,
+        "{what}: |x - x_faer|_inf = {d:e} above the bound {bound:e} (kappa_inf {:e})",
+        r.kappa
+    );
+    d / bound
+}
+
 /// Solve `a x = b` on the device with preconditioner `pc` from zero, tolerance `opts`,
 /// and assert the answer meets the tolerance by the host's residual (see
-/// `bicgstab_solves_the_pressure_system`); the statistics and the time.
+/// `bicgstab_solves_the_pressure_system`); the statistics, the time and the answer.
 fn device_solve(
     gpu: &super::Gpu,
     k: &Krylov,
     sys: &DeviceSystem<'_>,
     a: &CsrMatrix,
     b: &[f64],
-) -> (crate::linalg::SolveStats, f64) {
+) -> (crate::linalg::SolveStats, f64, Vec<f64>) {
     let n = a.n;
     let ws = Bicgstab::new(gpu, n);
     let (bb, bx) = (gpu.upload_f64("b", b), gpu.storage("x", n));
@@ -476,12 +584,13 @@ fn device_solve(
         "device answer's host residual {host:e} above the tolerance {:e}",
         sys.opts.tolerance
     );
-    (st, ms)
+    (st, ms, x)
 }
 
 /// Solve `a x = b` on the device (Jacobi, then the host-built AMG with the device
 /// cycle) and on the host (Jacobi, AMG), each from zero to 1e-8; assert the device's
-/// answers meet the tolerance (`device_solve`); a line for the log.
+/// answers meet the tolerance (`device_solve`) and all four lie within the bound of
+/// [`Reference`] of faer's LU solution; a line for the log.
 fn solve_both(gpu: &super::Gpu, k: &Krylov, a: &CsrMatrix, b: &[f64]) -> String {
     let n = a.n;
     let opts = SolverOptions {
@@ -495,7 +604,7 @@ fn solve_both(gpu: &super::Gpu, k: &Krylov, a: &CsrMatrix, b: &[f64]) -> String 
         pc: &jac,
         opts: &opts,
     };
-    let (gj, tj) = device_solve(gpu, k, &sys, a, b);
+    let (gj, tj, xgj) = device_solve(gpu, k, &sys, a, b);
     let amg = Amg::new(a, &AmgOptions::default()).unwrap();
     let ak = std::sync::Arc::new(AmgKernels::new(gpu).unwrap());
     let damg = DeviceAmg::new(gpu, &ak, &amg).unwrap();
@@ -504,19 +613,34 @@ fn solve_both(gpu: &super::Gpu, k: &Krylov, a: &CsrMatrix, b: &[f64]) -> String 
         pc: &damg,
         opts: &opts,
     };
-    let (ga, ta) = device_solve(gpu, k, &sys, a, b);
+    let (ga, ta, xga) = device_solve(gpu, k, &sys, a, b);
     let mut ws = BicgstabWorkspace::new(n);
     let mut xc = vec![0.0; n];
     let t = std::time::Instant::now();
     let cj = bicgstab(a, b, &mut xc, &Jacobi::new(a), &opts, &mut ws);
     let t_cj = t.elapsed().as_secs_f64() * 1e3;
+    let xcj = xc.clone();
     xc.fill(0.0);
     let t = std::time::Instant::now();
     let ca = bicgstab(a, b, &mut xc, &amg, &opts, &mut ws);
     let t_ca = t.elapsed().as_secs_f64() * 1e3;
     assert!(cj.converged && ca.converged);
+    let r = reference(a, b);
+    let tol = opts.tolerance;
+    let ratios = [
+        against_reference("GPU Jacobi", a, b, &xgj, tol, &r),
+        against_reference("GPU AMG", a, b, &xga, tol, &r),
+        against_reference("CPU Jacobi", a, b, &xcj, tol, &r),
+        against_reference("CPU AMG", a, b, &xc, tol, &r),
+    ];
+    let x_inf = r.x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     format!(
-        "{n} rows, AMG {} levels: iterations (ms) GPU Jacobi {} ({tj:.0}), GPU AMG-l1 {} ({ta:.0}); CPU Jacobi {} ({t_cj:.0}), CPU AMG {} ({t_ca:.0}); device residuals {:.2e}, {:.2e}",
+        "{n} rows, kappa_inf {:.3e}, |x_faer|_inf {x_inf:.3e}, |x - x_faer|_inf / bound: GPU Jacobi {:.2e}, GPU AMG {:.2e}, CPU Jacobi {:.2e}, CPU AMG {:.2e}; AMG {} levels: iterations (ms) GPU Jacobi {} ({tj:.0}), GPU AMG-l1 {} ({ta:.0}); CPU Jacobi {} ({t_cj:.0}), CPU AMG {} ({t_ca:.0}); device residuals {:.2e}, {:.2e}",
+        r.kappa,
+        ratios[0],
+        ratios[1],
+        ratios[2],
+        ratios[3],
         damg.num_levels(),
         gj.iterations,
         ga.iterations,
