@@ -4,6 +4,9 @@
 //! carry that list: a host stage is never called a GPU stage).
 //!
 //! On the device now:
+//! * `intermediate_positions` and `final_positions` (eqs. 9 and 14, [`Positions`]):
+//!   x^n and u^n go up at eq. (9) and stay on the device for eq. (14); x* and x^{n+1}
+//!   come down to the host store.
 //! * `neighbours`: the host sets the cell grid's geometry (and keeps its own grid,
 //!   which the outlet interpolation and the statistics read), the device bins the
 //!   positions ([`Binning`]), builds the CSR lists from its grid ([`Lists`]) and the
@@ -36,7 +39,8 @@
 //! bits. Against the CPU backend the states differ by the solves' tolerance (another
 //! preconditioner, dot products summed in another order) and by round-off elsewhere.
 //!
-//! A device failure inside `neighbours`, `correction` or `max_divergence` (a lost
+//! A device failure inside `neighbours`, `correction`, `max_divergence` or the
+//! position stages (a lost
 //! device) is not recoverable and panics with its cause, as [`Gpu`]'s downloads do;
 //! inside a solve it is the step's error.
 
@@ -44,6 +48,7 @@ use super::binning::Binning;
 use super::correct::{Correction, CorrectionInputs};
 use super::lists::Lists;
 use super::operators::{DeviceGeometry, DeviceLists, Operators};
+use super::positions::{DeviceStart, Positions};
 use super::solver::{DeviceSolver, SolveCounts};
 use super::{Gpu, GpuError};
 use crate::config::{Case, Laplacian};
@@ -77,6 +82,9 @@ pub struct GpuBackend {
     lists: Lists,
     ops: Operators,
     correct: Correction,
+    positions: Positions,
+    /// x^n and u^n of this step's device eq. (9), for its eq. (14).
+    start: Option<DeviceStart>,
     /// `neighbours` (and so `correction` and `max_divergence`) on the device
     /// (Schwaiger's Laplacian).
     device_neighbours: bool,
@@ -105,6 +113,8 @@ impl GpuBackend {
             lists: Lists::new(gpu)?,
             ops: Operators::new(gpu)?,
             correct: Correction::new(gpu)?,
+            positions: Positions::new(gpu)?,
+            start: None,
             device_neighbours: case.operators.laplacian == Laplacian::Schwaiger,
             near: None,
             corrected: None,
@@ -117,7 +127,7 @@ impl GpuBackend {
     /// What runs on the device, stage by stage (every stage not named runs on the host,
     /// through the CPU backend): the run log and `summary.json`.
     pub fn device_stages(&self) -> Vec<String> {
-        let mut v = Vec::new();
+        let mut v = vec!["intermediate_positions: eq. (9), the periodic wrap".to_string()];
         if self.device_neighbours {
             v.push("neighbours: cell binning, CRS lists, correction matrices (eqs. 3-5)".into());
         }
@@ -130,6 +140,7 @@ impl GpuBackend {
             v.push("correction: grad dp with the air term, eqs. (12), (13), the dummies".into());
             v.push("max_divergence: the divergence of eq. (3) (its max on the host)".into());
         }
+        v.push("final_positions: eq. (14), the periodic wrap".into());
         v
     }
 
@@ -250,8 +261,13 @@ impl Backend for GpuBackend {
         self.forget();
         self.cpu.reorder(s, ctx)
     }
+    /// Eq. (9) on the device ([`Positions`]); x^n and u^n stay there for eq. (14).
     fn intermediate_positions(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
-        self.cpu.intermediate_positions(s, ctx)
+        let start = self
+            .positions
+            .intermediate_position(self.gpu, s.particles, ctx.period, ctx.dt)
+            .unwrap_or_else(|e| panic!("GPU intermediate positions failed: {e}"));
+        self.start = Some(start);
     }
     fn neighbours(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
         self.forget();
@@ -315,8 +331,15 @@ impl Backend for GpuBackend {
             .map(|i| div[i].abs())
             .fold(0.0, f64::max)
     }
+    /// Eq. (14) on the device, from this step's x^n and u^n of eq. (9).
     fn final_positions(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
-        self.cpu.final_positions(s, ctx)
+        let start = self
+            .start
+            .take()
+            .expect("final_positions without this step's intermediate_positions");
+        self.positions
+            .final_position(self.gpu, s.particles, ctx.period, ctx.dt, &start)
+            .unwrap_or_else(|e| panic!("GPU final positions failed: {e}"));
     }
     fn shifting(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
         self.cpu.shifting(s, ctx)

@@ -37,6 +37,7 @@
 //! * [`solver`]: the step's sparse solves on the device, behind the scheme's
 //!   `SparseSolver` hook.
 //! * [`correct`]: the correction stage (eqs. 12, 13, the air term and the dummies).
+//! * [`positions`]: the position updates, eqs. (9) and (14), with the periodic wrap.
 //! * [`backend::GpuBackend`]: the backend of `--backend gpu`, `neighbours`, every
 //!   sparse solve, `correction` and `max_divergence`'s divergence on the device, the
 //!   other stages on the host through the CPU backend;
@@ -51,6 +52,7 @@ pub mod correct;
 pub mod krylov;
 pub mod lists;
 pub mod operators;
+pub mod positions;
 pub mod solver;
 #[cfg(test)]
 mod tests;
@@ -58,6 +60,8 @@ mod tests;
 mod tests_backend;
 #[cfg(test)]
 mod tests_correct;
+#[cfg(test)]
+mod tests_positions;
 #[cfg(test)]
 mod tests_stages;
 pub mod verify;
@@ -486,7 +490,11 @@ pub const STAGES: &[(&str, &str, &str)] = &[
         "",
         "cell binning with a parallel prefix sum is done (binning.rs); the bounding box as a device reduction, the permutation of every particle array",
     ),
-    ("intermediate_positions", "", "eq. (9) with periodic wrap"),
+    (
+        "intermediate_positions",
+        "eq. (9) with the periodic wrap (positions.rs)",
+        "x* kept on the device for the neighbour stage (downloaded, then uploaded again now)",
+    ),
     (
         "neighbours",
         "CRS neighbour lists from the device grid, the CPU's pattern exactly (lists.rs); correction matrices G_i, b_i, L_i (eqs. 3-5)",
@@ -520,7 +528,11 @@ pub const STAGES: &[(&str, &str, &str)] = &[
         "the divergence (eq. 3) of the corrected velocity on the device",
         "the max reduction over fluid off the surface (on the host now)",
     ),
-    ("final_positions", "", "eq. (14)"),
+    (
+        "final_positions",
+        "eq. (14) with the periodic wrap, from x^n and u^n kept on the device since eq. (9) (positions.rs)",
+        "u^{n+1} and x* taken from the correction stage's device buffers (uploaded from the host now)",
+    ),
     ("shifting", "", "ghosts and eqs. (32)-(36)"),
     ("absorption", "", "eqs. (27)-(29)"),
     (

@@ -6,7 +6,9 @@
 //! # The bound
 //! The two backends differ where the GPU backend runs on the device: the neighbour
 //! lists and correction matrices (the CPU's to round-off, bit-identical on lavapipe:
-//! `tests.rs`), the correction stage (round-off: `tests_correct.rs`), and the sparse
+//! `tests.rs`), the correction stage (round-off: `tests_correct.rs`), the position
+//! updates of eqs. (9) and (14) (round-off, bit-identical on lavapipe:
+//! `tests_positions.rs`), and the sparse
 //! solves, which the device runs with another form of the
 //! preconditioner (the AMG W-cycle with l1-Jacobi smoothing, Jacobi for the viscous
 //! system). Each backend's solve stops with a true relative residual below the
