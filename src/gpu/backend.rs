@@ -51,7 +51,7 @@ use super::operators::{DeviceGeometry, DeviceLists, Operators};
 use super::positions::{DeviceStart, Positions};
 use super::solver::{DeviceSolver, SolveCounts};
 use super::{Gpu, GpuError};
-use crate::config::{Case, Laplacian};
+use crate::config::{Case, Integrator, Laplacian};
 use crate::linalg::SolveStats;
 use crate::neighbours;
 use crate::particles::Kind;
@@ -264,6 +264,12 @@ impl Backend for GpuBackend {
     }
     /// Eq. (9) on the device ([`Positions`]); x^n and u^n stay there for eq. (14).
     fn intermediate_positions(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
+        if ctx.case.time.integrator == Integrator::Verlet {
+            // The kernels are eqs. (9) and (14) as printed; the velocity-Verlet step and
+            // its acceleration record run on the host.
+            self.start = None;
+            return self.cpu.intermediate_positions(s, ctx);
+        }
         let start = self
             .positions
             .intermediate_position(self.gpu, s.particles, ctx.period, ctx.dt)
@@ -334,6 +340,9 @@ impl Backend for GpuBackend {
     }
     /// Eq. (14) on the device, from this step's x^n and u^n of eq. (9).
     fn final_positions(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
+        if ctx.case.time.integrator == Integrator::Verlet {
+            return self.cpu.final_positions(s, ctx);
+        }
         let start = self
             .start
             .take()

@@ -81,6 +81,7 @@ fn agree(test: &str, make: impl Fn() -> Simulation, check_at: &[usize]) -> f64 {
         .iter()
         .any(|s| s.starts_with("pressure_increment")));
     let tol = cpu.case.solver.tolerance;
+    let verlet = cpu.case.time.integrator == crate::config::Integrator::Verlet;
     let d = &cpu.case.domain;
     let l = (d.x[1] - d.x[0]).max(d.y[1] - d.y[0]);
     let cond = (l / cpu.case.resolution.dx).powi(2);
@@ -101,8 +102,15 @@ fn agree(test: &str, make: impl Fn() -> Simulation, check_at: &[usize]) -> f64 {
         let du = max_diff(k, &c.u, &u0).max(max_diff(k, &c.v, &v0));
         let speed = max_abs(k, &c.u).max(max_abs(k, &c.v));
         b.p += 2.0 * cond * tol * max_abs(k, &dp);
+        if verlet && step > 1 {
+            // The Verlet step (after its first, which is the paper's) also carries
+            // dt/2 a^n, a^n = 3/2 a_m - 1/2 a_m', a_m = (u^n - u^{n-1})/dt: a
+            // difference of at most 4 b_u/dt in a, so 2 b_u more in u and 2 dt b_u more
+            // in x (x^{n+1} = x^n + dt u^n + dt^2/2 a^n).
+            b.u *= 3.0;
+        }
         b.u += 2.0 * cond * tol * (du + speed);
-        b.x += dt * b.u;
+        b.x += if verlet { 3.0 } else { 1.0 } * dt * b.u;
         if !check_at.contains(&step) {
             continue;
         }
@@ -173,6 +181,24 @@ fn cylinder(dx: f64) -> Simulation {
 #[test]
 fn gpu_backend_steps_the_tank_as_the_cpu() {
     agree("gpu_tank", || tank(20), &[1, 100]);
+}
+
+/// The velocity-Verlet step (`[time] integrator`): its positions and acceleration
+/// record run on the host, the solves and the correction (over dt/2) on the device.
+/// 6 steps: the bound triples each Verlet step (see `agree`).
+#[test]
+fn gpu_backend_steps_the_verlet_tank_as_the_cpu() {
+    let make = || {
+        let text = format!(
+            "{}[output]\nlog_every = 0\n",
+            crate::testing::benchmark_tank("gpu-tank", 20).toml()
+        )
+        .replacen("[time]\n", "[time]\nintegrator = \"verlet\"\n", 1);
+        let case = parse_case(&text, "gpu-tank.toml").unwrap();
+        assert_eq!(case.time.integrator, crate::config::Integrator::Verlet);
+        Simulation::new(case)
+    };
+    agree("gpu_verlet_tank", make, &[1, 2, 6]);
 }
 
 /// 20 steps, not 100: lavapipe runs each device solve as hundreds of dispatches and

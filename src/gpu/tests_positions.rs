@@ -121,7 +121,7 @@ fn position_stages_match_the_cpu() {
         let (mut cpu, mut dev) = (p0.clone(), p0.clone());
         let mut start = StartOfStep::default();
         start.save(&cpu);
-        intermediate_position(&mut cpu, &period, dt);
+        intermediate_position(&mut cpu, &period, dt, false);
         let dstart = kernels
             .intermediate_position(gpu, &mut dev, &period, dt)
             .unwrap();
@@ -139,7 +139,7 @@ fn position_stages_match_the_cpu() {
             cpu.v[i] = 6.0 * rng.uniform() - 3.0;
         }
         let mut dev = cpu.clone();
-        final_position(&mut cpu, &period, dt, &start);
+        final_position(&mut cpu, &period, dt, &start, false);
         kernels
             .final_position(gpu, &mut dev, &period, dt, &dstart)
             .unwrap();
