@@ -152,10 +152,38 @@ struct Tank {
     top_not_flagged: usize,
 }
 
-/// Hydrostatic tank measurements after running to t. Depth H is measured from the wall
-/// line to the top particle layer, where ISPH imposes p = 0.
+/// Hydrostatic tank measurements: the bottom pressure error over (1, t), the rest after
+/// running to t. Depth H is measured from the wall line to the top particle layer,
+/// where ISPH imposes p = 0.
 fn tank(dx: f64, t: f64) -> Tank {
     tank_with(dx, t, Laplacian::Schwaiger)
+}
+
+/// Relative error of the pressure at the wall line y = 0 under the middle half of the
+/// tank against rho g H: each boundary particle of the bed (y = -dx/2) and each fluid
+/// particle of the first layer (y < dx) gives p(0) = p_i + rho g y_i, its own pressure
+/// taken hydrostatically to the wall line, and the error is that of their mean. The
+/// plain mean of their pressures is p(0) only while as many fluid particles as boundary
+/// particles lie in the window and the first layer sits exactly dx/2 above the wall line:
+/// a first-layer particle that drifts across x = 0.25 or 0.75 moved it by about
+/// rho g dx^2 / 2 (3.2e-4 and 6.6e-4 at dx 0.025 for one and two particles, `cargo run
+/// --release --example tank_contact -- 0.025 10`), and the first layer rising 0.03 dx by
+/// -1.9e-4 at dx 0.0125, while the pressures themselves stayed within 3e-5 of
+/// hydrostatic.
+fn bottom_pressure_error(sim: &Simulation, dx: f64, depth: f64) -> f64 {
+    let p = &sim.particles;
+    let g = -sim.params.gy;
+    let (mut s, mut c) = (0.0, 0);
+    for i in 0..p.len() {
+        let mid = p.x[i] > 0.25 && p.x[i] < 0.75;
+        let near = (p.kind[i] == Kind::Wall && p.ny[i] == 1.0)
+            || (p.kind[i] == Kind::Fluid && p.y[i] < dx);
+        if mid && near {
+            s += p.p[i] + g * p.y[i];
+            c += 1;
+        }
+    }
+    (s / c as f64 - g * depth).abs() / (g * depth)
 }
 
 /// As [`tank`], with the Laplacian `laplacian`.
@@ -171,22 +199,18 @@ fn tank_with(dx: f64, t: f64, laplacian: Laplacian) -> Tank {
         .filter(|(_, &k)| k == Kind::Fluid)
         .map(|(y, _)| *y)
         .fold(0.0, f64::max);
-    run_to(&mut sim, t);
-    let p = &sim.particles;
-    let g = -sim.params.gy;
-    // Pressure at the wall line y = 0: mean of the boundary particle (y = -dx/2) and
-    // the first fluid layer (y = +dx/2) under the middle half of the tank.
-    let (mut s, mut c) = (0.0, 0);
-    for i in 0..p.len() {
-        let mid = p.x[i] > 0.25 && p.x[i] < 0.75;
-        let near = (p.kind[i] == Kind::Wall && p.ny[i] == 1.0)
-            || (p.kind[i] == Kind::Fluid && p.y[i] < dx);
-        if mid && near {
-            s += p.p[i];
-            c += 1;
+    // The largest error after the first step's relaxation (t = 1 sqrt(H/g)), every step:
+    // one snapshot at t could fall on a zero crossing of a slow drift.
+    let mut p_error = 0.0f64;
+    while sim.t < t - 1e-12 {
+        sim.advance()
+            .unwrap_or_else(|e| panic!("step {} t {}: {e}", sim.step, sim.t));
+        if sim.t >= 1.0 {
+            p_error = p_error.max(bottom_pressure_error(&sim, dx, top));
         }
     }
-    let p0 = s / c as f64;
+    let p = &sim.particles;
+    let g = -sim.params.gy;
     let fs: Vec<usize> = (0..p.len())
         .filter(|&i| p.kind[i] == Kind::Fluid && p.is_free_surface(i))
         .collect();
@@ -195,7 +219,7 @@ fn tank_with(dx: f64, t: f64, laplacian: Laplacian) -> Tank {
     let spread = ys.iter().map(|y| (y - mean).abs()).fold(0.0, f64::max);
     let is_top = |i: usize| p.y[i] > top - 0.5 * dx;
     Tank {
-        bottom_pressure_error: (p0 - g * top).abs() / (g * top),
+        bottom_pressure_error: p_error,
         max_speed: max_speed(&sim) / (g * top).sqrt(),
         surface_spread: spread / dx,
         flagged_not_top: fs.iter().filter(|&&i| !is_top(i)).count(),
@@ -205,13 +229,18 @@ fn tank_with(dx: f64, t: f64, laplacian: Laplacian) -> Tank {
     }
 }
 
-/// Hydrostatic tank, after the start transient (t = 3 sqrt(H/g)): bottom pressure within
-/// 1% of rho g H, surface flat (every free-surface particle within 0.1 dx of the mean
-/// level), exactly the top layer flagged. The spurious current sits at the two contact
-/// lines and falls at first order with dx (measured 2.9e-3 at dx = 0.05, 1.3e-3 at
-/// 0.025; the case file's dx = 0.0125 meets the 1e-3 sqrt(gH) target): asserted here as
-/// falling by at least a factor 1.6 (first order, 2, less a margin for the transient) and
-/// below 2e-3 at dx = 0.025.
+/// Hydrostatic tank: bottom pressure within 1% of rho g H at every step of t in (1, 3)
+/// (after the first step's relaxation; `bottom_pressure_error`), and falling with dx by
+/// at least a factor 2 (first order: the error follows the slow drift of the level that
+/// the contact-line current drives; measured 9.8e-5 at dx = 0.05, 3.3e-5 at 0.025, and
+/// 8.8e-6 at 0.0125 sampled every 0.25 by `cargo run --release --example tank_contact --
+/// 0.0125 3`); at
+/// t = 3 sqrt(H/g), the surface flat (every free-surface particle within 0.1 dx of the
+/// mean level) and exactly the top layer flagged. The spurious current sits at the two
+/// contact lines and falls with dx (measured 2.81e-3 at dx = 0.05, 1.06e-3 at 0.025 of
+/// sqrt(gH) at t = 3; the case file's dx = 0.0125 meets the 1e-3 sqrt(gH) target,
+/// 3.1e-4 at t = 3): asserted here as falling by at least a factor 1.6 (first order, 2,
+/// less a margin for the transient) and below 2e-3 at dx = 0.025.
 #[test]
 fn hydrostatic_tank_stays_at_rest_with_hydrostatic_pressure() {
     let coarse = tank(0.05, 3.0);
@@ -230,6 +259,12 @@ fn hydrostatic_tank_stays_at_rest_with_hydrostatic_pressure() {
         assert_eq!(t.flagged_not_top, 0);
         assert_eq!(t.top_not_flagged, 0);
     }
+    assert!(
+        coarse.bottom_pressure_error / fine.bottom_pressure_error > 2.0,
+        "{} {}",
+        coarse.bottom_pressure_error,
+        fine.bottom_pressure_error
+    );
     assert!(fine.max_speed < 2e-3, "{}", fine.max_speed);
     assert!(
         coarse.max_speed / fine.max_speed > 1.6,
