@@ -234,9 +234,8 @@ fn tank_with(dx: f64, t: f64, laplacian: Laplacian) -> Tank {
 /// at least a factor 2 (first order: the error follows the slow drift of the level that
 /// the contact-line current drives; measured 9.8e-5 at dx = 0.05, 3.3e-5 at 0.025, and
 /// 8.8e-6 at 0.0125 sampled every 0.25 by `cargo run --release --example tank_contact --
-/// 0.0125 3`); at
-/// t = 3 sqrt(H/g), the surface flat (every free-surface particle within 0.1 dx of the
-/// mean level) and exactly the top layer flagged. The spurious current sits at the two
+/// 0.0125 3`); at t = 3 sqrt(H/g), the surface flat (every free-surface particle within
+/// 0.1 dx of the mean level) and exactly the top layer flagged. The spurious current sits at the two
 /// contact lines and falls with dx (measured 2.81e-3 at dx = 0.05, 1.06e-3 at 0.025 of
 /// sqrt(gH) at t = 3; the case file's dx = 0.0125 meets the 1e-3 sqrt(gH) target,
 /// 3.1e-4 at t = 3): asserted here as falling by at least a factor 1.6 (first order, 2,
