@@ -466,7 +466,7 @@ fn max_occupied_change(r: &Run) -> Option<f64> {
         .reduce(f64::max)
 }
 
-/// The command that regenerates a report.
+/// The command that regenerates a report whose runs share one t_end.
 pub fn regenerate_command(runs: &[Run]) -> String {
     let dx: Vec<String> = runs.iter().map(|r| format!("--dx {}", r.dx)).collect();
     format!(
@@ -476,16 +476,40 @@ pub fn regenerate_command(runs: &[Run]) -> String {
     )
 }
 
+/// How to regenerate the report. Runs made to different t_end (a fine run cut short to
+/// fit the time at hand) came from one command each, their `results.json` arrays joined
+/// coarse to fine: say so rather than print one command that did not make them.
+fn regenerate_sentence(runs: &[Run]) -> String {
+    let same_end = runs.windows(2).all(|w| w[0].t_end == w[1].t_end);
+    if same_end {
+        return format!(
+            "Regenerate with `{}`; `--report-only` redraws it from `results.json` (the free-surface pictures are drawn during the run).",
+            regenerate_command(runs)
+        );
+    }
+    let each: Vec<String> = runs
+        .iter()
+        .map(|r| {
+            format!(
+                "`cargo run --release -- validate dam-break --dx {} --t-end {} --out <dir {}>`",
+                r.dx, r.t_end, r.dx
+            )
+        })
+        .collect();
+    format!(
+        "The runs end at different t: each was made by its own command, {}, and their `results.json` arrays were joined (coarse first) into this directory's; `--report-only` redraws it from that file (the free-surface pictures are drawn during each run).",
+        each.join(" and ")
+    )
+}
+
 /// Markdown report.
 pub fn report(runs: &[Run], figures: &[(String, String)]) -> String {
     let refs = reference();
     let mm = &refs[0];
     let mut s =
         String::from("# Dam break: collapse of a water column, against Martin & Moyce (1952)\n\n");
-    s.push_str(&format!(
-        "Regenerate with `{}`; `--report-only` redraws it from `results.json` (the free-surface pictures are drawn during the run).\n\n",
-        regenerate_command(runs)
-    ));
+    s.push_str(&regenerate_sentence(runs));
+    s.push_str("\n\n");
     if let Some(r) = runs.first() {
         s.push_str(&format!(
             "Case `validation/dam-break.toml`: a column {} wide and {} high at the left of a tank x in [{}, {}], y in [{}, {}] (walls left, right and bottom, open top), g = 1 downward, initial pressure hydrostatic, Re = sqrt(g a) a / nu = {} (Martin & Moyce's a = 2.25 in of water at 20 C; the calculation is in the case file), h/dx = {}. Units: a = g = rho = 1. Martin & Moyce's time is T = t sqrt(2 g / a), their front Z = z / a.\n\n",
@@ -886,5 +910,24 @@ mod tests {
             md.contains("| 1.0 | 1.700 | +0.00% | 1.700 | +0.00% |"),
             "{md}"
         );
+    }
+
+    /// Runs to different t_end: the report names each run's own command, not one
+    /// command with the first run's t_end (which would not remake the finer run).
+    #[test]
+    fn report_names_each_command_when_the_runs_end_apart() {
+        let (mut coarse, mut fine) = (run(0.02, 1.0), run(0.01, 1.0));
+        coarse.t_end = 8.0;
+        fine.t_end = 3.0;
+        let md = report(&[coarse, fine], &[]);
+        assert!(
+            md.contains("validate dam-break --dx 0.02 --t-end 8 --out <dir 0.02>"),
+            "{md}"
+        );
+        assert!(
+            md.contains("validate dam-break --dx 0.01 --t-end 3 --out <dir 0.01>"),
+            "{md}"
+        );
+        assert!(!md.contains("--dx 0.02 --dx 0.01"), "{md}");
     }
 }
