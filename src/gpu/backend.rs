@@ -88,6 +88,8 @@ pub struct GpuBackend {
     /// `neighbours` (and so `correction` and `max_divergence`) on the device
     /// (Schwaiger's Laplacian).
     device_neighbours: bool,
+    /// `[time] integrator = "verlet"`: the position stages run on the host.
+    host_positions: bool,
     /// The lists and geometry of this step's device `neighbours`; None until it ran,
     /// and after anything that changes the host store's order or count.
     near: Option<DeviceNear>,
@@ -116,6 +118,7 @@ impl GpuBackend {
             positions: Positions::new(gpu)?,
             start: None,
             device_neighbours: case.operators.laplacian == Laplacian::Schwaiger,
+            host_positions: case.time.integrator == Integrator::Verlet,
             near: None,
             corrected: None,
             device_neighbour_stages: Arc::default(),
@@ -127,7 +130,10 @@ impl GpuBackend {
     /// What runs on the device, stage by stage (every stage not named runs on the host,
     /// through the CPU backend): the run log and `summary.json`.
     pub fn device_stages(&self) -> Vec<String> {
-        let mut v = vec!["intermediate_positions: eq. (9), the periodic wrap".to_string()];
+        let mut v = Vec::new();
+        if !self.host_positions {
+            v.push("intermediate_positions: eq. (9), the periodic wrap".to_string());
+        }
         if self.device_neighbours {
             v.push("neighbours: cell binning, CRS lists, correction matrices (eqs. 3-5)".into());
         }
@@ -140,7 +146,9 @@ impl GpuBackend {
             v.push("correction: grad dp with the air term, eqs. (12), (13), the dummies".into());
             v.push("max_divergence: the divergence of eq. (3) (its max on the host)".into());
         }
-        v.push("final_positions: eq. (14), the periodic wrap".into());
+        if !self.host_positions {
+            v.push("final_positions: eq. (14), the periodic wrap".into());
+        }
         v
     }
 
@@ -264,7 +272,7 @@ impl Backend for GpuBackend {
     }
     /// Eq. (9) on the device ([`Positions`]); x^n and u^n stay there for eq. (14).
     fn intermediate_positions(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
-        if ctx.case.time.integrator == Integrator::Verlet {
+        if self.host_positions {
             // The kernels are eqs. (9) and (14) as printed; the velocity-Verlet step and
             // its acceleration record run on the host.
             self.start = None;
@@ -340,7 +348,7 @@ impl Backend for GpuBackend {
     }
     /// Eq. (14) on the device, from this step's x^n and u^n of eq. (9).
     fn final_positions(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
-        if ctx.case.time.integrator == Integrator::Verlet {
+        if self.host_positions {
             return self.cpu.final_positions(s, ctx);
         }
         let start = self
