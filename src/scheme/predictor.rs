@@ -5,7 +5,7 @@ use super::backend::StepContext;
 use super::boundary;
 use super::solve::{solve, Choice, LinearSolve, PreconditionerSlot, Solve, System};
 use super::StepError;
-use crate::linalg::{BicgstabWorkspace, CsrMatrix, Preconditioner, SolveStats};
+use crate::linalg::{BicgstabWorkspace, CsrMatrix, Preconditioner, SolveStats, SolverOptions};
 use crate::neighbours::NeighbourLists;
 use crate::operators::{self, Geometry};
 use crate::particles::{Kind, Particles};
@@ -97,6 +97,7 @@ pub fn predictor(
     // preconditioner: side by side, each on its own workspace (the ILU(0) triangular
     // solves are sequential, so one component alone leaves a core idle there).
     let component = |pc: &dyn Preconditioner,
+                     opts: &SolverOptions,
                      c: usize,
                      rhs: &mut [f64],
                      sol: &mut [f64],
@@ -129,7 +130,7 @@ pub fn predictor(
         let ls = LinearSolve {
             a,
             pc,
-            opts: &opts,
+            opts,
             which,
             device: dev,
         };
@@ -138,27 +139,32 @@ pub fn predictor(
     let [ru, rv] = rhs;
     let [xu, xv] = sol;
     let [wu, wv] = ws;
-    let mut both = |pc: &dyn Preconditioner| {
+    let mut both = |pc: &dyn Preconditioner, opts: &SolverOptions| {
         let (su, sv) = if dev.is_some() {
             // One device queue: the two solves one after the other.
             (
-                component(pc, 0, &mut *ru, &mut *xu, &mut *wu),
-                component(pc, 1, &mut *rv, &mut *xv, &mut *wv),
+                component(pc, opts, 0, &mut *ru, &mut *xu, &mut *wu),
+                component(pc, opts, 1, &mut *rv, &mut *xv, &mut *wv),
             )
         } else {
             rayon::join(
-                || component(pc, 0, &mut *ru, &mut *xu, &mut *wu),
-                || component(pc, 1, &mut *rv, &mut *xv, &mut *wv),
+                || component(pc, opts, 0, &mut *ru, &mut *xu, &mut *wu),
+                || component(pc, opts, 1, &mut *rv, &mut *xv, &mut *wv),
             )
         };
         Ok::<_, StepError>([su?, sv?])
     };
     let pk = Choice::from(&ctx.case.solver);
-    let first_try = both(work.pc.prepare(a, pk, System::Viscous)?);
+    work.pc.prepare(a, pk, System::Viscous)?;
+    let kept_opts = SolverOptions {
+        max_iterations: work.pc.iteration_cap(opts.max_iterations),
+        ..opts
+    };
+    let first_try = both(work.pc.current(), &kept_opts);
     let stats = match first_try {
         // A kept preconditioner that no longer serves is rebuilt, never a failure.
         Err(StepError::SolverFailed { .. }) if !work.pc.is_fresh() => {
-            both(work.pc.rebuild(a, pk, System::Viscous)?)?
+            both(work.pc.rebuild(a, pk, System::Viscous)?, &opts)?
         }
         other => other?,
     };

@@ -283,15 +283,24 @@ pub fn pressure_increment(
     let opts = ctx.solver_options();
     let dev = work.device.as_deref();
     let a = &work.matrix.a;
+    work.pc.prepare(a, pk, System::Pressure)?;
+    let kept_opts = SolverOptions {
+        max_iterations: work.pc.iteration_cap(opts.max_iterations),
+        ..opts
+    };
     let first_try = solve(
-        &pressure_solve(a, work.pc.prepare(a, pk, System::Pressure)?, &opts, dev),
+        &pressure_solve(a, work.pc.current(), &kept_opts, dev),
         rhs,
         dp,
         ws,
     );
+    // Iterations of a kept preconditioner's try that did not converge: counted in the
+    // step's total, not in the baseline of the rebuilt one.
+    let mut wasted = 0;
     let mut st = match first_try {
         // A kept preconditioner that no longer serves is rebuilt, never a failure.
-        Err(StepError::SolverFailed { .. }) if !work.pc.is_fresh() => {
+        Err(StepError::SolverFailed { iterations, .. }) if !work.pc.is_fresh() => {
+            wasted = iterations;
             dp.fill(0.0);
             solve(
                 &pressure_solve(a, work.pc.rebuild(a, pk, System::Pressure)?, &opts, dev),
@@ -303,6 +312,7 @@ pub fn pressure_increment(
         other => other?,
     };
     let first = st.iterations;
+    st.iterations += wasted;
     if has_dirichlet {
         // The Krylov solve meets the identity rows only to its tolerance: hold them exact.
         let c = &work.contact;
@@ -470,5 +480,40 @@ mod tests {
                 "step {step}: {diff:e} of {scale:e}"
             );
         }
+    }
+
+    /// Checks: a kept preconditioner that does not serve the step's matrix costs at most
+    /// KEPT_TRY_FACTOR x (baseline + ITERATION_RISE) iterations before it is rebuilt, and
+    /// the step reports them. The particles of a collapsing column are reversed in
+    /// storage behind the solver's back, so the kept AMG hierarchy is that of an
+    /// unrelated matrix of the same size (a run rebuilds after its own reorders; nothing
+    /// tells it here). Without the cap the kept try ran to max_iterations (2000).
+    #[test]
+    fn a_kept_preconditioner_that_does_not_serve_is_rebuilt_within_its_cap() {
+        use crate::scheme::solve::{ITERATION_RISE, KEPT_TRY_FACTOR};
+        let case = parse_case(&crate::testing::collapsing_column(0.05), "column.toml").unwrap();
+        let mut sim = Simulation::new(case);
+        let fresh = (0..3)
+            .map(|_| sim.advance().unwrap().pressure.iterations)
+            .max()
+            .unwrap();
+        let n = sim.particles.len();
+        let reversed: Vec<u32> = (0..n as u32).rev().collect();
+        sim.particles.reorder(&reversed);
+        let st = sim.advance().unwrap().pressure;
+        let cap = KEPT_TRY_FACTOR * (fresh + ITERATION_RISE);
+        assert!(st.converged);
+        // The kept try did not serve (so a rebuild happened) ...
+        assert!(
+            st.iterations > fresh + ITERATION_RISE,
+            "{} vs {fresh}",
+            st.iterations
+        );
+        // ... and cost at most the cap: the fresh solve's own jitter is ITERATION_RISE.
+        assert!(
+            st.iterations <= cap + fresh + ITERATION_RISE,
+            "{} iterations, cap {cap}, fresh {fresh}",
+            st.iterations
+        );
     }
 }

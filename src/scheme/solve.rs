@@ -104,6 +104,16 @@ pub struct Kept {
 /// the smallest rise that is not the +-1 jitter of BiCGStab's half-iteration exit.
 pub const ITERATION_RISE: usize = 1;
 
+/// A solve with a kept preconditioner stops after this many times the iterations a
+/// fresh one took (its baseline, plus [`ITERATION_RISE`]); the preconditioner is then
+/// rebuilt and the solve repeated. By then the kept try has cost as much as a fresh
+/// solve and at least the set-up it saves (an AMG set-up costs a few iterations), and a
+/// preconditioner built from a matrix whose free-surface and wall rows have changed
+/// may not converge at all: without the cap it ran to `max_iterations` first (the dam
+/// break at dx = 0.02 after the impact on the far wall: 2000 wasted iterations in one
+/// step of 4, each step 100 to 300 times its usual cost).
+pub const KEPT_TRY_FACTOR: usize = 2;
+
 /// The kept preconditioners of a step's two systems (checkpointed with the particles).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct SolverState {
@@ -141,6 +151,16 @@ impl PreconditionerSlot {
             None => self.kept.baseline = Some(iterations),
             Some(b) if iterations > b + ITERATION_RISE => self.kept.stale = true,
             Some(_) => {}
+        }
+    }
+
+    /// The iteration limit of a solve with the preconditioner that the last `prepare`
+    /// returned: `max_iterations` for a fresh one, at most [`KEPT_TRY_FACTOR`] times
+    /// (baseline + [`ITERATION_RISE`]) for a kept one.
+    pub fn iteration_cap(&self, max_iterations: usize) -> usize {
+        match (self.fresh, self.kept.baseline) {
+            (false, Some(b)) => max_iterations.min(KEPT_TRY_FACTOR * (b + ITERATION_RISE)),
+            _ => max_iterations,
         }
     }
 
@@ -345,6 +365,11 @@ mod tests {
             Some(&a),
             "a rise of one is kept"
         );
+        assert_eq!(
+            slot.iteration_cap(2000),
+            KEPT_TRY_FACTOR * (6 + ITERATION_RISE)
+        );
+        assert_eq!(slot.iteration_cap(5), 5, "never above max_iterations");
         slot.record(7 + ITERATION_RISE);
         assert!(slot.kept().stale);
         slot.prepare(&b, pk, System::Pressure).unwrap();
@@ -354,6 +379,7 @@ mod tests {
             "a rise of two rebuilds"
         );
         assert_eq!(slot.kept().baseline, None);
+        assert_eq!(slot.iteration_cap(2000), 2000, "a fresh one has no cap");
         slot.record(5);
         slot.invalidate();
         slot.prepare(&a, pk, System::Pressure).unwrap();
