@@ -276,6 +276,23 @@ pub fn render(p: &Particles, dx: f64, t: f64) -> io::Result<Picture> {
     if xmin > xmax {
         (xmin, xmax, ymin, ymax) = (0.0, 1.0, 0.0, 1.0);
     }
+    // Frame the fluid: its bounds widened by a fifth of its larger extent (at least
+    // 4 dx), within the bounds of all particles; walls far from any fluid (a tall
+    // tank's side walls above the water) would otherwise take most of the picture.
+    let (mut fx0, mut fx1, mut fy0, mut fy1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for i in (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid && finite(i)) {
+        fx0 = fx0.min(p.x[i]);
+        fx1 = fx1.max(p.x[i]);
+        fy0 = fy0.min(p.y[i]);
+        fy1 = fy1.max(p.y[i]);
+    }
+    if fx0 <= fx1 {
+        let m = (0.2 * (fx1 - fx0).max(fy1 - fy0)).max(if dx.is_finite() { 4.0 * dx } else { 0.0 });
+        xmin = xmin.max(fx0 - m);
+        xmax = xmax.min(fx1 + m);
+        ymin = ymin.max(fy0 - m);
+        ymax = ymax.min(fy1 + m);
+    }
     let pad = if dx.is_finite() { 0.5 * dx } else { 0.0 };
     let lay = Layout::new((xmin - pad, xmax + pad, ymin - pad, ymax + pad));
     let (cv, vmax) = layer(p, dx, &lay);
@@ -391,6 +408,16 @@ mod tests {
         p.x[4] = f64::INFINITY;
         render(&p, 0.1, f64::NAN).unwrap();
         render(&Particles::default(), 0.1, 0.0).unwrap();
+        // A wall far above the fluid (a tall tank's side wall) leaves the frame as it
+        // was: the picture frames the fluid, not every particle.
+        let mut tall = p.clone();
+        tall.u[3] = 0.0;
+        tall.x[4] = 0.4;
+        tall.push(Kind::Wall, 0.0, 50.0, 0.01, 0.13);
+        let framed = render(&tall, 0.1, 0.5).unwrap();
+        tall.y.pop();
+        tall.y.push(0.5); // beyond the margin (4 dx = 0.4) as well
+        assert_eq!(framed.size, render(&tall, 0.1, 0.5).unwrap().size);
         if let Some(keep) = std::env::var_os("ISPH_SAMPLE_PICTURE") {
             pic.write(std::path::Path::new(&keep), "picture").unwrap();
         }
