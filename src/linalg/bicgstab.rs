@@ -373,11 +373,17 @@ mod tests {
     /// With tolerance 1e-10 on the relative residual, the relative error is
     /// bounded by cond(A) * 1e-10; both test matrices have cond(A) well below
     /// 1e4, so the 1e-6 error bound has a wide margin. The reported residual
-    /// must be <= tolerance and agree with an independent recomputation.
+    /// must be <= tolerance and agree with an independent recomputation. faer's sparse
+    /// LU (`DirectLu`) is the exact reference beside the manufactured solution: its
+    /// error is cond(A) x n eps (below 1e-10 here), and each iterate is within the
+    /// same 1e-6 of it.
     fn solve_all(a: &CsrMatrix, seed: u64) -> [usize; 3] {
         let x_star = manufactured(a.n, seed);
         let mut b = vec![0.0; a.n];
         a.spmv(&x_star, &mut b);
+        let exact = crate::linalg::DirectLu::new(a).unwrap().solve(&b);
+        let lu_err = rel_err(&exact, &x_star);
+        assert!(lu_err <= 1e-10, "faer's LU: relative error {lu_err}");
         let opts = SolverOptions {
             tolerance: 1e-10,
             max_iterations: 5000,
@@ -401,6 +407,11 @@ mod tests {
             );
             let err = rel_err(&x, &x_star);
             assert!(err <= 1e-6, "preconditioner {k}: relative error {err}");
+            let from_lu = rel_err(&x, &exact);
+            assert!(
+                from_lu <= 1e-6,
+                "preconditioner {k}: {from_lu} from faer's LU"
+            );
             its[k] = stats.iterations;
         }
         its
