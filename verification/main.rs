@@ -6,6 +6,7 @@ mod cylinder_array;
 mod free_surface;
 mod open_boundaries;
 mod operators;
+mod rhie_chow;
 mod solver;
 mod stagnation;
 mod time_integration;
