@@ -1,0 +1,95 @@
+//! How much of the Rhie-Chow filter's residual (eq. 24: R_i = s_i sum_j c_ij B_ij,
+//! B_ij = p_j - p_i - (grad p_i + grad p_j) . x_ij / 2, `operators::rhie_chow_divergence`)
+//! the pressure carries over time, with the filter on and off, in the stream onto a
+//! cylinder of `verification/stagnation.rs` (U = 1, Re 180, dx 0.2, inlet at x0). R is
+//! what a checkerboard of the pressure shows up as (on it R is the pressure equation's
+//! Laplacian of the checkerboard), so its size away from walls asks whether the
+//! checkerboard of the unfiltered pressure stays bounded (README, "The Rhie-Chow filter's
+//! dependence on dt").
+//!
+//! `cargo run --release --example rhie_chow_residual -- X0 T_END EVERY [off]` prints,
+//! every EVERY time units, the RMS and largest |R| over fluid rows that see no wall or dummy (away
+//! from the body), and the largest |R| over the rows that see one.
+use isph::config::parse_case;
+use isph::operators::{self, RhieChow};
+use isph::particles::Kind;
+use isph::scheme::Simulation;
+use isph::testing::Channel;
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    assert!(
+        args.len() == 3 || args.len() == 4,
+        "usage: rhie_chow_residual X0 T_END EVERY [off]"
+    );
+    let x0: f64 = args[0].parse().expect("X0");
+    let t_end: f64 = args[1].parse().expect("T_END");
+    let every: f64 = args[2].parse().expect("EVERY");
+    let off = args.get(3).map(String::as_str) == Some("off");
+    let channel = Channel {
+        name: "stagnation",
+        x: [x0, 8.0],
+        y: [-2.1, 2.1],
+        inlet: Some(1.0),
+        sides: "periodic",
+        cylinder: Some(1.0),
+        re: 180.0,
+        dx: 0.2,
+        t_end,
+        max_steps: None,
+    };
+    let mut case = parse_case(&channel.toml(), "stagnation.toml").expect("case");
+    case.rhie_chow.enabled = !off;
+    let mut sim = Simulation::new(case);
+    let mut next = every;
+    while sim.t < t_end {
+        if let Err(e) = sim.advance() {
+            println!("t = {:.3}: {e}", sim.t);
+            return;
+        }
+        if sim.t < next {
+            continue;
+        }
+        next += every;
+        let p = &sim.particles;
+        let n = p.len();
+        let (mut gx, mut gy) = (vec![0.0; n], vec![0.0; n]);
+        operators::gradient(&p.p, &p.vol, &sim.lists, &sim.geo, &mut gx, &mut gy);
+        let zero = vec![0.0; n];
+        let rc = RhieChow {
+            u: &zero,
+            v: &zero,
+            p: &p.p,
+            gpx: &gx,
+            gpy: &gy,
+            dt: 1.0,
+        };
+        // With u = 0 and dt = 1 the Rhie-Chow divergence is -R.
+        let mut r = vec![0.0; n];
+        operators::rhie_chow_divergence(&rc, &p.vol, &sim.lists, &sim.geo, &mut r);
+        let sees_wall = |i: usize| {
+            sim.lists
+                .of(i)
+                .iter()
+                .any(|q| matches!(p.kind[q.j as usize], Kind::Wall | Kind::WallDummy))
+        };
+        let (mut s2, mut k, mut inner_max, mut wall_max) = (0.0, 0usize, 0.0f64, 0.0f64);
+        for i in (0..n).filter(|&i| p.kind[i] == Kind::Fluid && !p.is_free_surface(i)) {
+            if sees_wall(i) {
+                wall_max = wall_max.max(r[i].abs());
+            } else {
+                s2 += r[i] * r[i];
+                k += 1;
+                inner_max = inner_max.max(r[i].abs());
+            }
+        }
+        println!(
+            "filter {} t {:.2}: away from walls RMS |R| {:.3} max {:.3} ({k} rows); rows that see a wall max {:.3}",
+            if off { "off" } else { "on" },
+            sim.t,
+            (s2 / k.max(1) as f64).sqrt(),
+            inner_max,
+            wall_max
+        );
+    }
+}
