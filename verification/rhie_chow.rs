@@ -47,19 +47,25 @@ fn checkerboard_left(on: bool, eps: f64, steps: usize) -> f64 {
             -1.0
         }
     };
-    let set: Vec<(usize, f64, f64)> = (0..p.len())
+    // By stable id (`Particles::id`): the first step reorders the particles.
+    let set: std::collections::HashMap<u32, (f64, f64)> = (0..p.len())
         .filter(|&i| inner(i))
-        .map(|i| (i, sign(p.x[i], p.y[i]), p.p[i]))
+        .map(|i| (p.id[i], (sign(p.x[i], p.y[i]), p.p[i])))
         .collect();
-    for &(i, s, _) in &set {
-        sim.particles.p[i] += eps * s;
+    let p = &mut sim.particles;
+    for i in 0..p.len() {
+        if let Some(&(s, _)) = set.get(&p.id[i]) {
+            p.p[i] += eps * s;
+        }
     }
     for _ in 0..steps {
         sim.advance().unwrap();
     }
-    // No reorder within these few steps (every 20): the indices still name the particles.
     let p = &sim.particles;
-    set.iter().map(|&(i, s, p0)| s * (p.p[i] - p0)).sum::<f64>() / set.len() as f64
+    let left: f64 = (0..p.len())
+        .filter_map(|i| set.get(&p.id[i]).map(|&(s, p0)| s * (p.p[i] - p0)))
+        .sum();
+    left / set.len() as f64
 }
 
 /// A checkerboard of 0.1 (a tenth of the bed's hydrostatic pressure) on a tank at rest:
