@@ -9,7 +9,8 @@
 //!
 //! `cargo run --release --example rhie_chow_residual -- X0 T_END EVERY [off]` prints,
 //! every EVERY time units, the RMS and largest |R| over fluid rows that see no wall or dummy (away
-//! from the body), and the largest |R| over the rows that see one.
+//! from the body), and the largest |R| over the rows that see one, with that row's R
+//! split by the kind of neighbour j of each pair (fluid, wall, dummy).
 use isph::config::parse_case;
 use isph::operators::{self, RhieChow};
 use isph::particles::Kind;
@@ -74,9 +75,13 @@ fn main() {
                 .any(|q| matches!(p.kind[q.j as usize], Kind::Wall | Kind::WallDummy))
         };
         let (mut s2, mut k, mut inner_max, mut wall_max) = (0.0, 0usize, 0.0f64, 0.0f64);
+        let mut worst = usize::MAX;
         for i in (0..n).filter(|&i| p.kind[i] == Kind::Fluid && !p.is_free_surface(i)) {
             if sees_wall(i) {
-                wall_max = wall_max.max(r[i].abs());
+                if r[i].abs() > wall_max {
+                    wall_max = r[i].abs();
+                    worst = i;
+                }
             } else {
                 s2 += r[i] * r[i];
                 k += 1;
@@ -90,6 +95,42 @@ fn main() {
             (s2 / k.max(1) as f64).sqrt(),
             inner_max,
             wall_max
+        );
+        if worst == usize::MAX {
+            continue;
+        }
+        // R of that row by neighbour kind: s_i c_ij B_ij summed over j of each kind
+        // (the sum of the three is R_i = minus the divergence printed above).
+        let i = worst;
+        let mut by_kind = [0.0; 3];
+        let mut count = [0usize; 3];
+        for q in sim.lists.of(i) {
+            let j = q.j as usize;
+            let b = p.p[j] - p.p[i] - 0.5 * ((gx[i] + gx[j]) * q.dx + (gy[i] + gy[j]) * q.dy);
+            let c = operators::laplacian_scale(&sim.geo, i)
+                * operators::laplacian_coeff(&sim.geo, i, q, &p.vol)
+                * b;
+            let k = match p.kind[j] {
+                Kind::Wall => 1,
+                Kind::WallDummy => 2,
+                _ => 0,
+            };
+            by_kind[k] += c;
+            count[k] += 1;
+        }
+        println!(
+            "  row {} at ({:.3}, {:.3}), r {:.3}: R {:.3} = fluid {:.3} ({}) + wall {:.3} ({}) + dummy {:.3} ({})",
+            p.id[i],
+            p.x[i],
+            p.y[i],
+            p.x[i].hypot(p.y[i]),
+            -r[i],
+            by_kind[0],
+            count[0],
+            by_kind[1],
+            count[1],
+            by_kind[2],
+            count[2]
         );
     }
 }
