@@ -70,6 +70,11 @@ fn stream(x0: f64, t_end: f64, filter: bool) -> Simulation {
     };
     let mut case = parse_case(&channel.toml(), "stagnation.toml").expect("case");
     case.rhie_chow.enabled = filter;
+    // LAPLACIAN=fatehi-manzari: the consistent Laplacian (`[operators] laplacian`), whose
+    // weights the filter takes too.
+    if std::env::var("LAPLACIAN").as_deref() == Ok("fatehi-manzari") {
+        case.operators.laplacian = isph::operators::Laplacian::FatehiManzari;
+    }
     Simulation::new(case)
 }
 
