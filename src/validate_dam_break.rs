@@ -456,6 +456,41 @@ pub fn criteria(runs: &[Run], mm: &RefSeries) -> Vec<Criterion> {
     c
 }
 
+/// Offsets in T tried by [`best_time_offset`]: 0 to `MAX_OFFSET` in steps of
+/// `OFFSET_STEP` (a tenth of the digitisation's uncertainty, 0.05 in T).
+pub const MAX_OFFSET: f64 = 0.5;
+pub const OFFSET_STEP: f64 = 0.005;
+
+/// The delay in T that best aligns a run's front with Martin & Moyce over
+/// [`FRONT_T_RANGE`]: the dT minimising the largest |Z_ours(T - dT) / Z_MM(T) - 1|,
+/// and that difference. A diagnostic, not a criterion: a constant dT is what a release
+/// of the column slower than the instantaneous one of the simulation would leave (the
+/// experiment's is not modelled). None where the run lacks a point of the range.
+pub fn best_time_offset(r: &Run, mm: &RefSeries) -> Option<(f64, f64)> {
+    let (lo, hi) = FRONT_T_RANGE;
+    let points: Vec<(f64, f64)> =
+        mm.t.iter()
+            .zip(&mm.z)
+            .filter(|(&t, _)| t >= lo && t <= hi)
+            .map(|(&t, &z)| (t, z))
+            .collect();
+    let worst = |dt: f64| -> Option<f64> {
+        points.iter().try_fold(0.0f64, |w, &(t, z)| {
+            at_t(r, t - dt, |x| x.front).map(|ours| w.max((ours / z - 1.0).abs()))
+        })
+    };
+    let steps = (MAX_OFFSET / OFFSET_STEP).round() as usize;
+    (0..=steps)
+        .filter_map(|k| {
+            let dt = k as f64 * OFFSET_STEP;
+            worst(dt).map(|w| (dt, w))
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+}
+
+/// Seconds per unit of T for Martin & Moyce's a = 2.25 in column: sqrt(a / 2g).
+pub const MM_SECONDS_PER_T: f64 = 0.053_97;
+
 /// Largest relative change of the occupied volume from its first sample.
 fn max_occupied_change(r: &Run) -> Option<f64> {
     let v0 = r.samples.first()?.occupied?;
@@ -580,6 +615,22 @@ pub fn report(runs: &[Run], figures: &[(String, String)]) -> String {
         s.push('\n');
     }
     s.push_str("\nThe reference is PySPH's digitisation of Martin & Moyce's Fig. 3 (validation/reference/martin-moyce-1952.md: source, commit, uncertainty about 0.05 in T and Z).\n\n");
+    let (lo, hi) = FRONT_T_RANGE;
+    s.push_str(&format!(
+        "**Time offset** (a diagnostic, not a criterion). The delay dT that best aligns our front with Martin & Moyce's for {lo} <= T <= {hi} (the smallest largest |Z(T - dT) / Z_MM(T) - 1|, dT in 0 ... {MAX_OFFSET} by {OFFSET_STEP}); in seconds for their a = 2.25 in column, dT sqrt(a / 2g). The simulation releases the column at once; the experiment's release is not modelled.\n\n| dx | dT | seconds at a = 2.25 in | largest difference after the delay |\n|---|---|---|---|\n"
+    ));
+    for r in runs {
+        match best_time_offset(r, mm) {
+            Some((dt, w)) => s.push_str(&format!(
+                "| {} | {dt:.3} | {:.1} ms | {:.1}% |\n",
+                r.dx,
+                1e3 * dt * MM_SECONDS_PER_T,
+                100.0 * w
+            )),
+            None => s.push_str(&format!("| {} | - | - | range not reached |\n", r.dx)),
+        }
+    }
+    s.push('\n');
     // Column height and volume at round T.
     s.push_str("## Column height at the left wall, and volume\n\nNo digitised Martin & Moyce column height with a documented source was found (validation/reference/martin-moyce-1952.md), so the height has no reference here.\n\n| T |");
     for r in runs {
@@ -792,6 +843,45 @@ mod tests {
             pictures: vec![],
             provenance: None,
         }
+    }
+
+    /// The time offset recovers a known delay: a front that is Martin & Moyce's own,
+    /// linearly interpolated, 0.2 earlier in T is best aligned by dT = 0.2 (to the
+    /// offset grid), with a difference left that is only the interpolation's; a front
+    /// exactly on the reference needs none.
+    #[test]
+    fn time_offset_recovers_a_known_delay() {
+        let mm = &reference()[0];
+        let z_mm = |t: f64| {
+            let k = mm.t.iter().position(|&x| x >= t).unwrap().max(1);
+            let (t0, t1, z0, z1) = (mm.t[k - 1], mm.t[k], mm.z[k - 1], mm.z[k]);
+            z0 + (z1 - z0) * (t - t0) / (t1 - t0)
+        };
+        let k = (2.0f64).sqrt();
+        let with_delay = |delay: f64| {
+            let mut r = run(0.02, 1.0);
+            r.samples = (0..=400)
+                .map(|i| {
+                    let t_big = 0.85 + 0.01 * i as f64;
+                    Sample {
+                        t: t_big / k,
+                        front: Some(z_mm((t_big + delay).min(9.0))),
+                        height: None,
+                        volume: 2.0,
+                        occupied: None,
+                    }
+                })
+                .collect();
+            r
+        };
+        let (dt, w) = best_time_offset(&with_delay(0.2), mm).unwrap();
+        assert!((dt - 0.2).abs() <= OFFSET_STEP, "{dt}");
+        // What is left is the samples' chords across the reference's corners: at most
+        // 0.01 in T x the largest change of slope (about 1.5 per T) / 4, over Z >= 1.4;
+        // a delay one grid step off leaves about 4e-3.
+        assert!(w < 3e-3, "{w}");
+        let (dt0, _) = best_time_offset(&with_delay(0.0), mm).unwrap();
+        assert_eq!(dt0, 0.0);
     }
 
     /// The bulk kernel sum sees compression: a block squeezed to 98% of its spacing in x
