@@ -1,6 +1,12 @@
 //! The Re = 40 cylinder of `isph validate cylinder-steady` measured over a fixed window, for
 //! comparing two builds (issue 9's "Cd, L/D and separation change by less than 0.2%").
 //!
+//! `RHIE_CHOW=off` disables the Rhie-Chow filter (eqs. 24-26; `[rhie_chow] enabled =
+//! false`) to test whether the filter's factor dt is what moves the steady result with
+//! the step (README, "The Rhie-Chow filter's dependence on dt"); then, after the
+//! window, one more step with the filter on gives the force with the filtered pressure
+//! of the filter-free flow (stderr). Unset keeps the case's.
+//!
 //! `validate` stops each run once its drag is steady and reads the wake length and the
 //! separation angle off the last state, so two builds whose steps differ by round-off stop
 //! at different times and read a different instant of the particles' noise. Here every
@@ -49,7 +55,11 @@ fn main() {
         f.y = case.domain.y;
         f.x = case.domain.x;
     }
+    if std::env::var("RHIE_CHOW").as_deref() == Ok("off") {
+        case.rhie_chow.enabled = false;
+    }
     let isph::config::Body::Circle { centre, diameter } = case.bodies[0];
+    let rc_on = case.rhie_chow.enabled;
     let mut sim = Simulation::new(case);
     let start = Instant::now();
     let t0 = t_end - window;
@@ -86,9 +96,23 @@ fn main() {
         let m = mean(v);
         (v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (v.len().max(2) - 1) as f64).sqrt()
     };
+    // With the filter off: one more step with the filter, from the filter-free flow at
+    // t_end. Its increment is then dp0 - phi with dp0 about 0 (a steady flow), so p takes
+    // minus the filter's increment: the filtered pressure of the filter-free flow.
+    if !sim.case.rhie_chow.enabled {
+        let (before, _) = sim.body_forces()[0].clone();
+        sim.case.rhie_chow.enabled = true;
+        sim.advance().expect("step with the filter");
+        let (after, _) = sim.body_forces()[0].clone();
+        eprintln!(
+            "filter off at t_end: cd {:.4} (p {:.4}, v {:.4}); one step with the filter: cd {:.4} (p {:.4}, v {:.4})",
+            before.cd, before.cd_p, before.cd_v, after.cd, after.cd_p, after.cd_v
+        );
+    }
     println!(
-        "{{\"dx\": {dx}, \"height\": {h}, \"x\": [{}, {down}], \"t_end\": {t_end}, \"window\": {window}, \"cfl_eps\": {eps}, \"particles\": {}, \"steps\": {}, \"cd\": {}, \"cd_p\": {}, \"cd_v\": {}, \"cl\": {}, \"wake_length\": {}, \"wake_length_sd\": {}, \"separation_deg\": {}, \"separation_sd\": {}, \"samples\": {}, \"wall_s\": {:.1}}}",
+        "{{\"dx\": {dx}, \"height\": {h}, \"x\": [{}, {down}], \"t_end\": {t_end}, \"window\": {window}, \"cfl_eps\": {eps}, \"rhie_chow\": {}, \"particles\": {}, \"steps\": {}, \"cd\": {}, \"cd_p\": {}, \"cd_v\": {}, \"cl\": {}, \"wake_length\": {}, \"wake_length_sd\": {}, \"separation_deg\": {}, \"separation_sd\": {}, \"samples\": {}, \"wall_s\": {:.1}}}",
         -up,
+        rc_on,
         sim.particles.len(),
         sim.step,
         cd / span,

@@ -26,8 +26,10 @@ struct Array {
 /// Sangani & Acrivos (1982), Table 1, square array at phi = 0.05.
 const SANGANI_ACRIVOS_PHI_005: f64 = 15.56;
 
-/// Run the cell with `n` particle spacings across it to steady state.
-fn array(n: usize, shifting: bool) -> Array {
+/// The square array's periodic cell (solid fraction 0.05, one cylinder of D = 1) at `n`
+/// spacings across, Re = 1, body force 0.01 along x, to t = 12, at the CFL number `cfl`
+/// (None: the default): the case file, the cell's side L and the body force f.
+pub fn array_case(n: usize, shifting: bool, cfl: Option<f64>) -> (String, f64, f64) {
     let phi: f64 = 0.05;
     let r = 0.5;
     let l = (std::f64::consts::PI * r * r / phi).sqrt();
@@ -35,9 +37,7 @@ fn array(n: usize, shifting: bool) -> Array {
     let dx = l / n as f64;
     // Re = 1 (nu = 1) and f = 0.01 give U ~ 0.01: Reynolds number 0.01, Stokes flow.
     let f = 0.01;
-    // The mean flow spins up with time constant (L^2 - pi R^2) / (nu F/(mu U)) ~ 0.96;
-    // t = 12 is 12 of them (steady to 1e-5).
-    let t_end = 12.0;
+    let cfl = cfl.map_or(String::new(), |c| format!("cfl = {c:?}\n"));
     let text = format!(
         r#"name = "cylinder-array"
 [domain]
@@ -61,8 +61,8 @@ reference_velocity = 1.0
 [resolution]
 dx = {dx:?}
 [time]
-t_end = {t_end:?}
-[free_surface]
+t_end = {T_END:?}
+{cfl}[free_surface]
 enabled = false
 [shifting]
 enabled = {shifting}
@@ -70,6 +70,18 @@ enabled = {shifting}
         x0 = -0.5 * l,
         x1 = 0.5 * l,
     );
+    (text, l, f)
+}
+
+/// The mean flow spins up with time constant (L^2 - pi R^2) / (nu F/(mu U)) ~ 0.96;
+/// t = 12 is 12 of them (steady to 1e-5).
+pub const T_END: f64 = 12.0;
+
+/// Run the cell with `n` particle spacings across it to steady state.
+fn array(n: usize, shifting: bool) -> Array {
+    let (text, l, f) = array_case(n, shifting, None);
+    let dx = l / n as f64;
+    let t_end = T_END;
     let mut sim = Simulation::new(parse_case(&text, "array.toml").unwrap());
     let nu = sim.params.nu;
     while sim.t < t_end {

@@ -95,45 +95,8 @@ fn the_filter_removes_a_checkerboard_pressure_from_a_tank_at_rest() {
 /// the CFL number `cfl` with the filter off: the surface-integrated force over the
 /// momentum balance f L^2 there, and after one more step with the filter on.
 fn array_without_the_filter(n: usize, cfl: f64) -> (f64, f64) {
-    let phi: f64 = 0.05;
-    let r = 0.5;
-    let l = (std::f64::consts::PI * r * r / phi).sqrt();
-    let dx = l / n as f64;
-    let force = 0.01;
-    let t_end = 12.0;
-    let text = format!(
-        r#"name = "cylinder-array"
-[domain]
-x = [{x0:?}, {x1:?}]
-y = [{x0:?}, {x1:?}]
-left = "periodic"
-right = "periodic"
-bottom = "periodic"
-top = "periodic"
-[[fluid]]
-x = [{x0:?}, {x1:?}]
-y = [{x0:?}, {x1:?}]
-[[body]]
-shape = "circle"
-centre = [0.0, 0.0]
-diameter = 1.0
-[physics]
-re = 1.0
-gravity = [{force:?}, 0.0]
-reference_velocity = 1.0
-[resolution]
-dx = {dx:?}
-[time]
-t_end = {t_end:?}
-cfl = {cfl:?}
-[free_surface]
-enabled = false
-[shifting]
-enabled = false
-"#,
-        x0 = -0.5 * l,
-        x1 = 0.5 * l,
-    );
+    let (text, l, force) = crate::cylinder_array::array_case(n, false, Some(cfl));
+    let t_end = crate::cylinder_array::T_END;
     let c = with_filter(parse_case(&text, "array.toml").unwrap(), false);
     let mut sim = Simulation::new(c);
     while sim.t < t_end {
