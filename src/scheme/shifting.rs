@@ -157,6 +157,10 @@ pub struct Ghosts<'a> {
 /// side, so the shift that pushes a particle away from crowded neighbours is -R_i
 /// (Xu et al. 2009 write the same sum with x_i - x_j).
 /// Free-surface particles: only the component tangential to the surface, with C_fs.
+/// The paper (section 2.9) drops the normal component only where the shift points out
+/// of the fluid and keeps an inward one; measured with that rule, the hydrostatic tank's
+/// pressure error grows from 1e-4 to 1.5e-2 and the standing wave loses a particle
+/// through its left wall (README, "Free-surface shifting is tangential").
 pub fn shift_vectors(
     p: &Particles,
     lists: &NeighbourLists,
