@@ -144,7 +144,8 @@ Studies:
                     the literature bands and the finite-volume reference
                     (validation/reference/, built in)
   dam-break         collapse of a water column 1 wide and 2 high (Re 4.27e4): front,
-                    column height, volume and pictures against Martin & Moyce (1952)
+                    column height, volume and pictures against Martin & Moyce (1952);
+                    Ctrl-C or SIGTERM stops the runs and writes the report so far
   table1            a cylinder below a free surface at Re 180, Fr 0.3, H/D 1 (the paper's
                     Table 1): mean Cl and Cd per dx against Reichl (2001) and the paper,
                     the free surface at a lift peak and trough, wall time per case";
@@ -545,6 +546,7 @@ fn validate_dam_break(args: ValidateArgs) -> ExitCode {
             t_end,
             out: out.clone(),
             quiet: args.quiet,
+            stop: stop_on_signals(),
         })
     };
     match done {

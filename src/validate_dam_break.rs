@@ -48,6 +48,9 @@ pub struct Options {
     pub t_end: f64,
     pub out: PathBuf,
     pub quiet: bool,
+    /// Set to the signal's number by SIGINT/SIGTERM (`isph validate`): each run stops
+    /// after its step in progress, and the report is written for the time reached.
+    pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicUsize>>,
 }
 
 /// One sample of the state.
@@ -202,7 +205,22 @@ pub fn run_one(dx: f64, opts: &Options) -> std::result::Result<Run, String> {
     let mut next_sample = SAMPLE_INTERVAL;
     let mut last_log = 0.0;
     let tag = format!("dx {dx}");
+    let stop_signal = || {
+        let sig = opts
+            .stop
+            .as_ref()?
+            .load(std::sync::atomic::Ordering::Relaxed);
+        (sig != 0).then_some(sig)
+    };
     while sim.t < opts.t_end - 1e-12 {
+        if let Some(sig) = stop_signal() {
+            let name = if sig == 15 { "SIGTERM" } else { "SIGINT" };
+            failure = Some(format!(
+                "interrupted by {name} at step {} (t = {:.4})",
+                sim.step, sim.t
+            ));
+            break;
+        }
         match sim.advance() {
             Ok(st) => {
                 max_dv = max_dv.max((st.fluid_volume / v0 - 1.0).abs());

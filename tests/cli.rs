@@ -1103,3 +1103,58 @@ fn verify_gpu_table_matches_the_cpu_within_round_off() {
     );
     fs::remove_dir_all(&dir).unwrap();
 }
+
+/// SIGTERM during `validate dam-break` stops each run after its step in progress and
+/// still writes results.json and the report, which names the interruption and the time
+/// reached (a long study stopped by hand keeps what it computed); exit 3, as for a run
+/// that stopped early.
+#[test]
+fn dam_break_study_interrupted_writes_its_report() {
+    let dir = temp_dir("dam-break-sigterm");
+    let out = dir.join("report");
+    let mut child = std::process::Command::new(common::ISPH)
+        .args([
+            "validate",
+            "dam-break",
+            "--dx",
+            "0.1",
+            "--t-end",
+            "50",
+            "--out",
+            arg(&out),
+            "--quiet",
+        ])
+        .current_dir(&dir)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The picture at T = 1 is written at t = 0.71: the run is well under way.
+    let first = out.join("surface-dx0.1-T1.0.svg");
+    let start = std::time::Instant::now();
+    while !first.exists() {
+        assert!(
+            start.elapsed().as_secs() < 120,
+            "no picture after 2 minutes"
+        );
+        assert!(child.try_wait().unwrap().is_none(), "the study ended early");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let kill = std::process::Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let o = child.wait_with_output().unwrap();
+    assert_exit(&o, 3);
+    let report = fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        report.contains("interrupted by SIGTERM at step"),
+        "{report}"
+    );
+    let results: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    let t = results[0]["t_reached"].as_f64().unwrap();
+    assert!(t > 0.7 && t < 50.0, "t reached {t}");
+    fs::remove_dir_all(&dir).unwrap();
+}
