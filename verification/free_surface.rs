@@ -316,6 +316,36 @@ fn shifting_never_moves_a_free_surface_particle_outward() {
     assert!(seen > 60);
 }
 
+/// Two drops that pass each other within a step (two free-surface particles, each the
+/// other's only real neighbour, detected half a spacing apart along x and shifted where
+/// they have moved to, 0.001 dx apart across their normals, with their ghosts) get a
+/// shift of at most C_fs U dt each: for a lone pair R_i of eq. (33) is
+/// (r_avg / r)^2 n = n when r_avg (eq. 32) is taken over the real neighbours, the
+/// stiffness the shifting limit of the time step accounts for. With the ghosts in r_avg
+/// (about a spacing) it was some (dx / 0.001 dx)^2 = 1e6 times that: the dam break at
+/// dx = 0.02 shifted such a drop by 4.7 column widths, through the bed (README, "Two
+/// drops that meet").
+#[test]
+fn two_drops_passing_each_other_are_not_thrown_apart() {
+    let mut s = build(&[(0.0, 0.0), (0.5 * DX, 0.0)], Periodicity::none());
+    detect_all(&mut s);
+    assert!(s.p.is_free_surface(0) && s.p.is_free_surface(1));
+    // Moved within the step: the lists and normals are the detection's.
+    s.p.x[1] = 0.0;
+    s.p.y[1] = 1e-3 * DX;
+    let d = shifts(&s);
+    let sp = shift_params();
+    let bound = sp.c_fs * sp.u_ref * sp.dt;
+    for (i, di) in d.iter().enumerate() {
+        // |R| = 1 from the pair; a ghost a spacing away, offset by at most r across,
+        // adds r^2 (r / dx^3) = (r / dx)^3 = 1e-9 (measured 1.1e-9); 1e-6 leaves room.
+        assert!(
+            di[0].hypot(di[1]) <= bound * (1.0 + 1e-6),
+            "drop {i}: shift {di:?}, bound {bound:e}"
+        );
+    }
+}
+
 /// Ghosts are laid only where there is air (`shifting::ghosts_into`). Two blocks,
 /// periodic along x, face each other across a gap of air 3 dx wide: wider than the
 /// support (2.6 dx), so each block is free surface on its own, but not wider than the

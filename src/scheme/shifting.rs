@@ -180,14 +180,25 @@ pub fn shift_vectors(
         let s2 = support * support;
         // One pass over the real and ghost neighbours. Eq. (33) is
         // R_i = (r_avg^2 / V_i) sum_j V_j x_ij / r_ij^3, with r_avg of eq. (32) the same
-        // for every j, so its sum and eq. (32)'s are taken together.
+        // for every j, so its sum and eq. (32)'s are taken together. r_avg is over the
+        // real neighbours only: ghosts stand for air, which does not crowd a particle;
+        // they give R_i its direction at a surface, and the scale r_avg is the fluid's
+        // own, the one the time step's shifting limit (`time_step::shifting_limit`) is
+        // derived with. With the ghosts in r_avg, a free-surface particle whose only real
+        // neighbour came within 0.001 dx got (dx / r)^2 times the shift the limit allows:
+        // two drops passing each other in the dam break at dx = 0.02 shifted one by 4.7
+        // column widths, through the bed (`two_drops_passing_each_other_are_not_thrown_apart`,
+        // README "Two drops that meet"). The paper counts ghosts as neighbours during
+        // shifting without saying whether in eq. (32) too.
         let (mut sum_rv, mut sum_v, mut sx, mut sy) = (0.0, 0.0, 0.0, 0.0);
-        let mut add = |dx: f64, dy: f64, v: f64| {
+        let mut add = |dx: f64, dy: f64, v: f64, real: bool| {
             let r2 = dx * dx + dy * dy;
             if r2 < s2 && r2 > 0.0 {
                 let r = r2.sqrt();
-                sum_rv += r * v;
-                sum_v += v;
+                if real {
+                    sum_rv += r * v;
+                    sum_v += v;
+                }
                 let w = v / (r2 * r);
                 sx += w * dx;
                 sy += w * dy;
@@ -196,13 +207,13 @@ pub fn shift_vectors(
         for q in lists.of(i) {
             let j = q.j as usize;
             let (dx, dy) = period.min_image(p.x[j] - p.x[i], p.y[j] - p.y[i]);
-            add(dx, dy, p.vol[j]);
+            add(dx, dy, p.vol[j], true);
         }
         if !gxs.is_empty() {
             ghost_grid.for_each_near(p.x[i], p.y[i], |k| {
                 let k = k as usize;
                 let (dx, dy) = period.min_image(gxs[k] - p.x[i], gys[k] - p.y[i]);
-                add(dx, dy, gvs[k]);
+                add(dx, dy, gvs[k], false);
             });
         }
         if sum_v == 0.0 {
