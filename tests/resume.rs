@@ -370,9 +370,10 @@ fn finished_run_extends_to_a_later_end() {
 
 /// A deliberately unstable case (fixed dt = 0.2, about 15 times the CFL step): exit 3,
 /// a message naming step, time, stage, the particle and a suggestion; summary status
-/// `diverged` with the failure; the last good checkpoint (step 2) kept and named. (It
+/// `diverged` with the failure; the last good checkpoint (step 3) kept and named. (It
 /// diverged at step 5 before the contact walls became no-penetration rows,
-/// `scheme::contact`; at step 4 since.) With a
+/// `scheme::contact`; at step 4 since, and at step 5 again once the shift's r_avg left
+/// the ghosts out.) With a
 /// sane dt put into case.resolved.toml, the run resumes from it (with a warning that it
 /// now differs from an uninterrupted run) and finishes.
 #[test]
@@ -380,41 +381,41 @@ fn unstable_case_is_diagnosed_and_keeps_its_last_good_checkpoint() {
     let dir = temp_dir("unstable");
     let text = tiny()
         .replace("t_end = 1.0", "t_end = 1.0\ndt = 0.2")
-        .replace("every_steps = 15", "every_steps = 2");
+        .replace("every_steps = 15", "every_steps = 3");
     let case = case_file(&dir, "tiny.toml", &text);
     let out = dir.join("run");
     let o = isph(&["run", arg(&case), "--out", arg(&out)]);
     assert_exit(&o, 3);
     let err = stderr(&o);
     assert!(
-        err.contains("error: the run diverged at step 4 (t = 0.600000) in stage `position`"),
+        err.contains("error: the run diverged at step 5 (t = 0.800000) in stage `position`"),
         "{err}"
     );
     assert!(err.contains("left the domain: particle "), "{err}");
     assert!(err.contains("(Fluid) at ("), "{err}");
     assert!(err.contains("hint: ") && err.contains("time.dt"), "{err}");
-    assert!(err.contains("step-00000002.ckpt"), "{err}");
+    assert!(err.contains("step-00000003.ckpt"), "{err}");
     assert!(err.contains("--resume"), "{err}");
 
     let text = fs::read_to_string(out.join("summary.json")).unwrap();
     let summary: serde_json::Value = serde_json::from_str(&text).unwrap();
     assert_eq!(summary["status"], "diverged");
-    assert_eq!(summary["steps"], 3);
+    assert_eq!(summary["steps"], 4);
     let reason = summary["reason"].as_str().unwrap();
     // The message names the wall the particle crossed.
     assert!(reason.contains("left the domain through the "), "{reason}");
     assert!(reason.contains(" wall at ("), "{reason}");
     let f = &summary["failure"];
-    assert_eq!(f["step"], 4);
-    assert_eq!(f["t"], 0.6000000000000001);
+    assert_eq!(f["step"], 5);
+    assert_eq!(f["t"], 0.8);
     assert_eq!(f["stage"], "position");
     assert_eq!(f["particle"]["role"], "left the domain");
     assert_eq!(f["particle"]["kind"], "Fluid");
     assert!(f["particle"]["x"].is_f64() && f["particle"]["y"].is_f64());
     assert!(f["suggestion"].as_str().unwrap().contains("time.dt"));
-    assert_eq!(summary["last_checkpoint"], "checkpoints/step-00000002.ckpt");
-    let state = checkpoint::read(&out.join("checkpoints").join("step-00000002.ckpt")).unwrap();
-    assert_eq!(state.step, 2);
+    assert_eq!(summary["last_checkpoint"], "checkpoints/step-00000003.ckpt");
+    let state = checkpoint::read(&out.join("checkpoints").join("step-00000003.ckpt")).unwrap();
+    assert_eq!(state.step, 3);
     assert!(state.particles.x.iter().all(|x| x.is_finite()));
     // The failing state is the last frame, after the good ones.
     let pvd = fs::read_to_string(out.join("frames.pvd")).unwrap();
@@ -438,8 +439,8 @@ fn unstable_case_is_diagnosed_and_keeps_its_last_good_checkpoint() {
     );
     let summary = summary_without_wall_clock(&out);
     assert_eq!(summary["status"], "finished");
-    // From step 2 (t = 0.4) to 0.9 at dt = 0.01.
-    assert_eq!(summary["steps"], 52);
+    // From step 3 (t = 0.6) to 0.9 at dt = 0.01.
+    assert_eq!(summary["steps"], 33);
     fs::remove_dir_all(&dir).unwrap();
 }
 
