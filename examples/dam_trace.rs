@@ -207,6 +207,7 @@ fn main() {
             return;
         }
         b.correction(&mut s, &ctx);
+        b.surface_contact(&mut s, &ctx);
         let s3 = snap(s.particles); // u^{n+1}, p^{n+1}
         b.final_positions(&mut s, &ctx);
         let s4 = snap(s.particles); // x^{n+1}

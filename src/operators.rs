@@ -62,6 +62,72 @@ pub fn inv_sym(m: [f64; 3]) -> [f64; 3] {
     [m[2] / det, -m[1] / det, m[0] / det]
 }
 
+/// Smallest eigenvalue of M_i below which a free-surface particle's correction matrix
+/// is floored ([`floor_surface_gradients`]). G_i = M_i^-1 multiplies whatever part of
+/// f_j - f_i is not linear by up to 1 / lambda_min, and a splash particle whose
+/// neighbours nearly lie on a line through it has lambda_min near 0. In the dam break
+/// (dx = 0.02, t = 3.25) such a particle had lambda_min about 0.005: its neighbours'
+/// pressure (-0.53) gave it a corrected gradient about 200 times the plain sum's, and it
+/// was shot up the far wall at 13 sqrt(g a) in one step
+/// (`a_nearly_collinear_neighbourhood_gets_a_bounded_gradient`). The floor sits below
+/// the supports a lattice-like fluid's shape gives: with h = 1.3 dx lambda_min is 0.49
+/// on a flat surface, 0.42 on the top row of a sheet two particles thick, 0.28 at the
+/// corner of a block (the dam-break column's), 0.065 to 0.071 at the tip of a lattice
+/// wedge of 45 to 75 degrees, 0.0026 at 30 degrees and 0 on a single row
+/// (`the_corners_and_wedges_of_a_lattice_keep_an_exact_gradient`). So the gradient stays
+/// exact on linear fields at all of these but the sharpest tips, and a splash
+/// particle's gradient is at most 1 / 0.05 = 20 times the plain sum.
+pub const EIGEN_FLOOR: f64 = 0.05;
+
+/// M^-1 of a symmetric 2x2 M with its eigenvalues floored at [`EIGEN_FLOOR`]: M's
+/// inverse along the eigenvectors with lambda >= the floor, 1 / floor along the others
+/// (so |G|_2 <= 1 / floor). M's inverse itself where lambda_min >= the floor; the
+/// identity where M is zero or NaN.
+pub fn floored_inverse(m: [f64; 3]) -> [f64; 3] {
+    let lambda = min_eigenvalue(&m);
+    if lambda >= EIGEN_FLOOR {
+        let det = m[0] * m[2] - m[1] * m[1];
+        return [m[2] / det, -m[1] / det, m[0] / det];
+    }
+    let tr = m[0] + m[2];
+    if tr.is_nan() || tr <= 0.0 {
+        return [1.0, 0.0, 1.0];
+    }
+    // lambda = mean +- rad; the projector on the first eigenvector is
+    // P1 = (M - lambda_2 I) / (2 rad), and G = inv2 I + (inv1 - inv2) P1 (no
+    // trigonometry: it stays a few flops, as on the GPU).
+    let mean = 0.5 * tr;
+    let d = 0.5 * (m[0] - m[2]);
+    let rad = (d * d + m[1] * m[1]).sqrt();
+    let inv1 = 1.0 / (mean + rad).max(EIGEN_FLOOR);
+    let inv2 = 1.0 / (mean - rad).max(EIGEN_FLOOR);
+    if rad == 0.0 {
+        return [inv1, 0.0, inv1];
+    }
+    let k = (inv1 - inv2) / (2.0 * rad);
+    [inv2 + k * (rad + d), k * m[1], inv2 + k * (rad - d)]
+}
+
+/// Free-surface particles with lambda_min(M_i) < [`EIGEN_FLOOR`] take the floored
+/// inverse as G_i (eq. 4); call after the free-surface detection. Only surface rows: a
+/// surface particle's pressure is given (p = 0), so its G_i enters only its own
+/// gradient (predictor and correction, eqs. 8 and 12) and no unknown row of the pressure
+/// equation; an interior row keeps M_i's inverse, on which the projection's stability
+/// rests (a pressure spike must expand its own particle: `free_surface::add_air_pressure`,
+/// `pressure_spike_in_a_rarefied_patch_expands`, which fails with the floor on interior
+/// rows too). b_i and L_i keep M_i's inverse (the Laplacian is unchanged). Returns the
+/// number of rows floored.
+pub fn floor_surface_gradients(geo: &mut Geometry, p: &Particles) -> usize {
+    let mut floored = 0;
+    for i in 0..p.len() {
+        if p.is_free_surface(i) && min_eigenvalue(&geo.m[i]) < EIGEN_FLOOR {
+            geo.g[i] = floored_inverse(geo.m[i]);
+            floored += 1;
+        }
+    }
+    floored
+}
+
 #[inline]
 pub fn apply_sym(g: &[f64; 3], x: f64, y: f64) -> (f64, f64) {
     (g[0] * x + g[1] * y, g[1] * x + g[2] * y)

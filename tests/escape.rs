@@ -9,6 +9,11 @@ use isph::scheme::{Simulation, StepError};
 /// A tank 1 x 1.5 (walls left, right and bottom, open top), fluid `depth` deep, dx = 0.1,
 /// with an optional cylinder.
 fn tank(depth: f64, body: &str) -> Simulation {
+    tank_with(depth, 100.0, 1e-4, body)
+}
+
+/// As [`tank`], at Reynolds number `re` with the fixed time step `dt`.
+fn tank_with(depth: f64, re: f64, dt: f64, body: &str) -> Simulation {
     let text = format!(
         r#"name = "escape"
 [domain]
@@ -22,14 +27,14 @@ top = "open"
 x = [0.0, 1.0]
 y = [0.0, {depth}]
 [physics]
-re = 100.0
+re = {re}
 gravity = [0.0, -1.0]
 initial_pressure = "hydrostatic"
 [resolution]
 dx = 0.1
 [time]
 t_end = 1.0
-dt = 1e-4
+dt = {dt}
 {body}"#
     );
     Simulation::new(parse_case(&text, "escape.toml").unwrap())
@@ -249,4 +254,56 @@ fn a_droplet_leaving_a_wall_does_not_let_another_through() {
     // The leaver goes on leaving: the walls did not pull it back.
     let (lx, _) = velocity_near(&sim, x0 - dt * u, 0.52);
     assert!(lx < -0.9 * u, "the leaver's u {lx}");
+}
+
+/// Two free-surface particles that meet (issue 8, `scheme::surface_contact`): two
+/// drops, taken from the tank's top row, are thrown at each other at 1.5 each (about
+/// 2 sqrt(g H) here) from 0.8 dx apart, far above the surface. Both have p = 0, so
+/// nothing in the projection stops them (the viscous term, at Re = 1e5, hardly), and
+/// without the contact condition they pass through each other. With it the pair closes
+/// to the contact distance dx / 2 and stops closing; the final move's mean velocity
+/// lets it in by at most half of one step's approach (3 dt = 0.3 dx), so the bound is
+/// 0.3 dx.
+#[test]
+fn two_drops_thrown_at_each_other_stop_at_contact() {
+    for contact in [true, false] {
+        let mut sim = tank_with(
+            0.5,
+            1e5,
+            0.01,
+            &format!("[free_surface]\ncontact = {contact}\n"),
+        );
+        let dx = 0.1;
+        let p = &mut sim.particles;
+        let top = (0..p.len())
+            .filter(|&i| p.kind[i] == Kind::Fluid)
+            .map(|i| p.y[i])
+            .fold(f64::MIN, f64::max);
+        let row: Vec<usize> = (0..p.len())
+            .filter(|&i| p.kind[i] == Kind::Fluid && (p.y[i] - top).abs() < 1e-9)
+            .collect();
+        let (a, b) = (row[2], row[6]);
+        (p.x[a], p.y[a], p.u[a]) = (0.5 - 0.4 * dx, 1.2, 1.5);
+        (p.x[b], p.y[b], p.u[b]) = (0.5 + 0.4 * dx, 1.2, -1.5);
+        let (ida, idb) = (p.id[a], p.id[b]);
+        let mut closest = f64::MAX;
+        for _ in 0..20 {
+            sim.advance().unwrap();
+            let p = &sim.particles;
+            let (ia, ib) = (
+                (0..p.len()).find(|&i| p.id[i] == ida).unwrap(),
+                (0..p.len()).find(|&i| p.id[i] == idb).unwrap(),
+            );
+            closest = closest.min((p.x[ia] - p.x[ib]).hypot(p.y[ia] - p.y[ib]));
+        }
+        eprintln!("contact {contact}: closest approach {:.3} dx", closest / dx);
+        if contact {
+            assert!(closest >= 0.3 * dx, "closest approach {closest}");
+        } else {
+            assert!(
+                closest < 0.3 * dx,
+                "the test must fail without contact: {closest}"
+            );
+        }
+    }
 }

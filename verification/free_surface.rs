@@ -752,6 +752,150 @@ fn a_lone_pair_diffuses() {
     }
 }
 
+/// A splash particle whose two neighbours nearly lie on a line through it (issue 8: the
+/// dam break at dx = 0.02, t = 3.25, particle 4830 with two neighbours a few degrees
+/// off a line through it, one of them at p = -0.53): M_i's smallest eigenvalue was
+/// about 0.005, and M_i^-1 turned the neighbour's pressure into a gradient about 200
+/// times the plain sum's, which shot the particle up the far wall at 13 sqrt(g a) in
+/// one step (`FAST=1 cargo run --release --example dam_trace -- CKPT 100` from that
+/// run's step-1400 checkpoint). With the eigenvalue floor of surface rows
+/// (`operators::floor_surface_gradients`) the corrected gradient is at most
+/// 1 / EIGEN_FLOOR = 20 times the plain sum
+/// |sum_j (f_j - f_i) grad W V_j|; without it this case gives 95 times.
+#[test]
+fn a_nearly_collinear_neighbourhood_gets_a_bounded_gradient() {
+    let mut p = Particles::default();
+    p.push(Kind::Fluid, 0.0, 0.0, DX * DX, H);
+    p.push(Kind::Fluid, 1.45 * DX, -0.1 * DX, DX * DX, H);
+    p.push(Kind::Fluid, -2.15 * DX, 0.02 * DX, DX * DX, H);
+    let period = Periodicity::none();
+    let grid = CellGrid::build(&p.x, &p.y, 2.0 * H, &period);
+    let mut lists = NeighbourLists::default();
+    neighbours::build_lists(&p, &grid, &period, &mut lists);
+    assert_eq!(lists.of(0).len(), 2);
+    let mut geo = Geometry::default();
+    operators::correction_matrices(&p.vol, &lists, &mut geo);
+    let lambda = operators::min_eigenvalue(&geo.m[0]);
+    assert!(
+        lambda < 0.02,
+        "the case must be ill-conditioned: lambda {lambda}"
+    );
+    // A splash: every particle on the surface (the detection's verdict here).
+    p.colour.fill(0.0);
+    assert_eq!(operators::floor_surface_gradients(&mut geo, &p), 3);
+    let f = [0.0, -0.53, 0.0];
+    let (mut gx, mut gy) = (vec![0.0; 3], vec![0.0; 3]);
+    operators::gradient(&f, &p.vol, &lists, &geo, &mut gx, &mut gy);
+    let (mut sx, mut sy) = (0.0, 0.0);
+    for q in lists.of(0) {
+        let w = q.f * p.vol[q.j as usize] * (f[q.j as usize] - f[0]);
+        sx += w * q.dx;
+        sy += w * q.dy;
+    }
+    let ratio = gx[0].hypot(gy[0]) / sx.hypot(sy);
+    // ||G||_2 <= 1 / EIGEN_FLOOR: the bound itself, plus round-off.
+    assert!(
+        ratio <= (1.0 + 1e-12) / operators::EIGEN_FLOOR,
+        "corrected gradient {ratio} times the plain sum (lambda_min {lambda})"
+    );
+}
+
+/// The floor of surface rows (`operators::floor_surface_gradients`) leaves the corners
+/// and wedges of a lattice of fluid alone: at the tip of a lattice wedge of 45, 60, 75,
+/// 90 (a block's corner) and 120 degrees, a surface particle, the corrected gradient
+/// stays exact on linear fields (lambda_min 0.065 to 0.29). A floor of 0.2 fails this
+/// at the 45 to 75 degree tips.
+#[test]
+fn the_corners_and_wedges_of_a_lattice_keep_an_exact_gradient() {
+    for deg in [45.0f64, 60.0, 75.0, 90.0, 120.0] {
+        let a = deg.to_radians();
+        let mut p = Particles::default();
+        p.push(Kind::Fluid, 0.0, 0.0, DX * DX, H);
+        for i in -8i32..9 {
+            for j in -8i32..9 {
+                let t = (j as f64).atan2(i as f64);
+                if (i, j) != (0, 0) && t >= -1e-9 && t <= a + 1e-9 {
+                    p.push(Kind::Fluid, i as f64 * DX, j as f64 * DX, DX * DX, H);
+                }
+            }
+        }
+        let period = Periodicity::none();
+        let grid = CellGrid::build(&p.x, &p.y, 2.0 * H, &period);
+        let mut lists = NeighbourLists::default();
+        neighbours::build_lists(&p, &grid, &period, &mut lists);
+        let mut geo = Geometry::default();
+        operators::correction_matrices(&p.vol, &lists, &mut geo);
+        let lambda = operators::min_eigenvalue(&geo.m[0]);
+        assert!(
+            lambda > operators::EIGEN_FLOOR,
+            "{deg} degrees: lambda_min {lambda}"
+        );
+        p.colour.fill(0.0);
+        operators::floor_surface_gradients(&mut geo, &p);
+        let f: Vec<f64> = (0..p.len())
+            .map(|i| 3.0 * p.x[i] - 2.0 * p.y[i] + 1.0)
+            .collect();
+        let n = p.len();
+        let (mut gx, mut gy) = (vec![0.0; n], vec![0.0; n]);
+        operators::gradient(&f, &p.vol, &lists, &geo, &mut gx, &mut gy);
+        // Round-off of sums of O(1 / dx) terms amplified by |G| <= 1 / lambda_min.
+        assert!(
+            (gx[0] - 3.0).abs() < 1e-9 && (gy[0] + 2.0).abs() < 1e-9,
+            "{deg} degrees (lambda_min {lambda}): ({}, {})",
+            gx[0],
+            gy[0]
+        );
+    }
+}
+
+/// `floored_inverse` is M's inverse where lambda_min >= EIGEN_FLOOR, and floors M's
+/// eigenvalues elsewhere: G M v_k = min(1, lambda_k / floor) v_k on M's eigenvectors.
+#[test]
+fn the_correction_matrix_floors_only_small_eigenvalues() {
+    let floor = operators::EIGEN_FLOOR;
+    let spectra = [
+        (1.0, 1.0),
+        (1.2, 0.5),
+        (0.9, 0.2),
+        (1.0, 0.19),
+        (0.6, 1e-3),
+        (0.1, 0.05),
+        (0.7, 0.0),
+    ];
+    for &(l1, l2) in &spectra {
+        for k in 0..12 {
+            let t = k as f64 * 0.27;
+            let (s, c) = f64::sin_cos(t);
+            // M = l1 v1 v1^T + l2 v2 v2^T, v1 = (c, s), v2 = (-s, c).
+            let m = [
+                l1 * c * c + l2 * s * s,
+                (l1 - l2) * c * s,
+                l1 * s * s + l2 * c * c,
+            ];
+            let g = operators::floored_inverse(m);
+            for (l, v) in [(l1, [c, s]), (l2, [-s, c])] {
+                let (mx, my) = operators::apply_sym(&m, v[0], v[1]);
+                let (gx, gy) = operators::apply_sym(&g, mx, my);
+                let want = (l / floor).min(1.0);
+                // Round-off of a 2x2 inverse or eigen-decomposition, |G| <= 1 / floor.
+                let tol = 1e-13 / floor;
+                assert!(
+                    (gx - want * v[0]).abs() < tol && (gy - want * v[1]).abs() < tol,
+                    "M eigenvalues ({l1}, {l2}), angle {t}: G M v = ({gx}, {gy}), want {want} v"
+                );
+            }
+            if operators::min_eigenvalue(&m) >= floor {
+                let det = m[0] * m[2] - m[1] * m[1];
+                assert_eq!(
+                    g,
+                    [m[2] / det, -m[1] / det, m[0] / det],
+                    "the exact inverse"
+                );
+            }
+        }
+    }
+}
+
 /// The pressure equation counts the air beside a free surface as the correction's
 /// gradient does (issue 8, `free_surface::air_in_laplacian`). The row of -lap dp of a
 /// fluid particle beside the surface is Schwaiger's Laplacian (eq. 5) with the

@@ -548,6 +548,10 @@ pub struct FreeSurface {
     /// (Marrone et al. 2010, first step); used for the first detection and to catch
     /// surfaces that appear away from the tracked ones.
     pub eigenvalue_threshold: f64,
+    /// Two free-surface particles may not close their gap faster than the step allows
+    /// (`scheme::surface_contact`: the pressure impulse that p = 0 leaves out; not in the
+    /// paper, whose surface particles never meet in its flows). Off: the paper's step.
+    pub contact: bool,
 }
 
 impl Default for FreeSurface {
@@ -556,6 +560,7 @@ impl Default for FreeSurface {
             enabled: true,
             scan_radius: 1.0,
             eigenvalue_threshold: 0.75,
+            contact: true,
         }
     }
 }

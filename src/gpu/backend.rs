@@ -31,7 +31,8 @@
 //! resumes on the other ([`SolverState`] is the host slots'). Each step moves x, y, h, V
 //! up and the lists and geometry down; each solve its matrix and vectors; the
 //! correction u*, v*, p^n, dp, kinds, colours and links up and u, v, p and the
-//! divergence down: a correct path, not yet a fast one.
+//! divergence down; the host's free-surface stage sends G back up (it floors the G of
+//! splash rows, `operators::floor_surface_gradients`): a correct path, not yet a fast one.
 //!
 //! # Determinism
 //! On one device and driver every kernel here is deterministic (see [`super`]), and the
@@ -294,7 +295,12 @@ impl Backend for GpuBackend {
         }
     }
     fn free_surface(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
-        self.cpu.free_surface(s, ctx)
+        self.cpu.free_surface(s, ctx);
+        // The detection floors the G of splash rows (`operators::floor_surface_gradients`):
+        // the device's correction stage reads G from this step's device geometry.
+        if let Some(near) = &self.near {
+            self.gpu.write_f64(&near.geo.g, s.geo.g.as_flattened());
+        }
     }
     fn open_boundary_values(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
         self.cpu.open_boundary_values(s, ctx)
@@ -358,6 +364,9 @@ impl Backend for GpuBackend {
         self.positions
             .final_position(self.gpu, s.particles, ctx.period, ctx.dt, &start)
             .unwrap_or_else(|e| panic!("GPU final positions failed: {e}"));
+    }
+    fn surface_contact(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
+        self.cpu.surface_contact(s, ctx)
     }
     fn shifting(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
         self.cpu.shifting(s, ctx)

@@ -289,6 +289,12 @@ impl Gpu {
         b
     }
 
+    /// Overwrite the start of `buffer` with `data`.
+    pub fn write_f64(&self, buffer: &wgpu::Buffer, data: &[f64]) {
+        self.queue
+            .write_buffer(buffer, 0, bytemuck::cast_slice(data));
+    }
+
     /// A storage buffer holding `data`.
     pub fn upload_u32(&self, label: &str, data: &[u32]) -> wgpu::Buffer {
         let b = self.buffer(label, 4 * data.len() as u64, 4);

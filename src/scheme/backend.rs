@@ -210,6 +210,9 @@ pub trait Backend {
     ) -> Result<SolveStats, StepError>;
     /// Step 4, eqs. (12), (13): velocity and pressure correction, then the dummies.
     fn correction(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>);
+    /// Two free-surface particles may not close their gap faster than the step allows
+    /// ([`surface_contact`](super::surface_contact), `[free_surface] contact`).
+    fn surface_contact(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>);
     /// Diagnostic: max |div u^{n+1}| at x* over fluid particles off the free surface.
     fn max_divergence(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) -> f64;
     /// Step 5, eq. (14): x^{n+1} from x^n and the mean of u^n and u^{n+1}.

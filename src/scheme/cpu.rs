@@ -223,6 +223,13 @@ impl Backend for CpuBackend {
         self.dummies(s, ctx);
     }
 
+    fn surface_contact(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
+        let fs = &ctx.case.free_surface;
+        if fs.enabled && fs.contact {
+            super::surface_contact::surface_contact(s.particles, s.lists, ctx.dt);
+        }
+    }
+
     fn max_divergence(&mut self, s: &mut State<'_>, _: &StepContext<'_>) -> f64 {
         let w = &mut self.work;
         let p = &*s.particles;
@@ -358,6 +365,7 @@ fn detect_free_surface(
     };
     free_surface::detect(s.particles, s.lists, s.geo, &det, s.normal, scratch);
     operators::laplacian_surface_fallback(s.geo, s.particles);
+    operators::floor_surface_gradients(s.geo, s.particles);
     let p = &mut *s.particles;
     for i in 0..n {
         let open = matches!(p.kind[i], Kind::Fluid | Kind::Outlet | Kind::InletBoundary);

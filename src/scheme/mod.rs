@@ -23,6 +23,7 @@ pub mod refine;
 pub mod select;
 pub mod shifting;
 pub mod solve;
+pub mod surface_contact;
 pub mod time_step;
 
 pub use backend::{Backend, State, StepContext, StepTotals};
@@ -553,6 +554,7 @@ impl Simulation {
         let sp = b.pressure_increment(s, &ctx)?; // 3. eqs. (11), (24)
         sec.pressure = laps.lap();
         b.correction(s, &ctx); // 4. eqs. (12), (13)
+        b.surface_contact(s, &ctx); // what p = 0 leaves out
         let max_div = b.max_divergence(s, &ctx);
         b.final_positions(s, &ctx); // 5. eq. (14)
         sec.correction = laps.lap();
