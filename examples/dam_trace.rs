@@ -207,7 +207,10 @@ fn main() {
             return;
         }
         b.correction(&mut s, &ctx);
-        b.surface_contact(&mut s, &ctx);
+        let contacts = b.surface_contact(&mut s, &ctx);
+        if contacts > 0 && track.is_some() {
+            println!("   surface contacts this step: {contacts}");
+        }
         let s3 = snap(s.particles); // u^{n+1}, p^{n+1}
         b.final_positions(&mut s, &ctx);
         let s4 = snap(s.particles); // x^{n+1}

@@ -20,7 +20,8 @@ const STEPS_HEADER: &str = "step,t,dt,particles,fluid_particles,free_surface,vis
 viscous_u_residual,viscous_v_iters,viscous_v_residual,pressure_iters,pressure_residual,\
 max_div,max_speed,fluid_volume,near_wall,min_wall_distance,splits,merges,volume_before,\
 volume_after_split,volume_after_merge,momentum_x_before,momentum_y_before,\
-momentum_x_after_split,momentum_y_after_split,momentum_x_after_merge,momentum_y_after_merge,left_open,inlet_lanes";
+momentum_x_after_split,momentum_y_after_split,momentum_x_after_merge,momentum_y_after_merge,left_open,inlet_lanes,\
+surface_contacts";
 
 fn summary(out: &Path) -> serde_json::Value {
     let text = fs::read_to_string(out.join("summary.json")).unwrap();
@@ -61,7 +62,7 @@ fn run_writes_every_output() {
     assert_eq!(header.join(","), STEPS_HEADER);
     assert_eq!(rows.len(), 10);
     for (k, row) in rows.iter().enumerate() {
-        assert_eq!(row.len(), 30);
+        assert_eq!(row.len(), 31);
         assert_eq!(row[0], (k + 1) as f64, "step column");
         assert!(row[2] > 0.0, "dt > 0");
         assert_eq!(row[4], 96.0, "fluid particles");

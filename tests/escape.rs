@@ -286,9 +286,9 @@ fn two_drops_thrown_at_each_other_stop_at_contact() {
         (p.x[a], p.y[a], p.u[a]) = (0.5 - 0.4 * dx, 1.2, 1.5);
         (p.x[b], p.y[b], p.u[b]) = (0.5 + 0.4 * dx, 1.2, -1.5);
         let (ida, idb) = (p.id[a], p.id[b]);
-        let mut closest = f64::MAX;
+        let (mut closest, mut contacts) = (f64::MAX, 0);
         for _ in 0..20 {
-            sim.advance().unwrap();
+            contacts += sim.advance().unwrap().surface_contacts;
             let p = &sim.particles;
             let (ia, ib) = (
                 (0..p.len()).find(|&i| p.id[i] == ida).unwrap(),
@@ -296,10 +296,16 @@ fn two_drops_thrown_at_each_other_stop_at_contact() {
             );
             closest = closest.min((p.x[ia] - p.x[ib]).hypot(p.y[ia] - p.y[ib]));
         }
-        eprintln!("contact {contact}: closest approach {:.3} dx", closest / dx);
+        eprintln!(
+            "contact {contact}: closest approach {:.3} dx, {contacts} contacts",
+            closest / dx
+        );
         if contact {
             assert!(closest >= 0.3 * dx, "closest approach {closest}");
+            // steps.csv's `surface_contacts` counts them.
+            assert!(contacts > 0);
         } else {
+            assert_eq!(contacts, 0);
             assert!(
                 closest < 0.3 * dx,
                 "the test must fail without contact: {closest}"

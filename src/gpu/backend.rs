@@ -365,7 +365,7 @@ impl Backend for GpuBackend {
             .final_position(self.gpu, s.particles, ctx.period, ctx.dt, &start)
             .unwrap_or_else(|e| panic!("GPU final positions failed: {e}"));
     }
-    fn surface_contact(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
+    fn surface_contact(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) -> usize {
         self.cpu.surface_contact(s, ctx)
     }
     fn shifting(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {

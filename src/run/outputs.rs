@@ -79,6 +79,9 @@ pub struct StepRow {
     pub left_open: usize,
     /// Inlet lanes after the step (0 without an inlet): the moving inlet level.
     pub inlet_lanes: usize,
+    /// Pairs of free-surface particles the contact condition corrected this step
+    /// (`scheme::surface_contact`).
+    pub surface_contacts: usize,
 }
 
 impl StepRow {
@@ -115,6 +118,7 @@ impl StepRow {
             momentum_y_after_merge: st.refine.after_merge.momentum[1],
             left_open: st.left_open,
             inlet_lanes: st.inlet_lanes,
+            surface_contacts: st.surface_contacts,
         }
     }
 }
@@ -543,7 +547,7 @@ mod tests {
              splits,merges,volume_before,volume_after_split,volume_after_merge,\
              momentum_x_before,momentum_y_before,momentum_x_after_split,\
              momentum_y_after_split,momentum_x_after_merge,momentum_y_after_merge,left_open,\
-             inlet_lanes"
+             inlet_lanes,surface_contacts"
         );
         assert_eq!(
             header_of::<TimingRow>().unwrap().join(","),

@@ -212,7 +212,8 @@ pub trait Backend {
     fn correction(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>);
     /// Two free-surface particles may not close their gap faster than the step allows
     /// ([`surface_contact`](super::surface_contact), `[free_surface] contact`).
-    fn surface_contact(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>);
+    /// Returns the number of pairs corrected.
+    fn surface_contact(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) -> usize;
     /// Diagnostic: max |div u^{n+1}| at x* over fluid particles off the free surface.
     fn max_divergence(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) -> f64;
     /// Step 5, eq. (14): x^{n+1} from x^n and the mean of u^n and u^{n+1}.

@@ -223,10 +223,12 @@ impl Backend for CpuBackend {
         self.dummies(s, ctx);
     }
 
-    fn surface_contact(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) {
+    fn surface_contact(&mut self, s: &mut State<'_>, ctx: &StepContext<'_>) -> usize {
         let fs = &ctx.case.free_surface;
         if fs.enabled && fs.contact {
-            super::surface_contact::surface_contact(s.particles, s.lists, ctx.dt);
+            super::surface_contact::surface_contact(s.particles, s.lists, ctx.dt)
+        } else {
+            0
         }
     }
 

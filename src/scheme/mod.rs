@@ -72,6 +72,8 @@ pub struct StepStats {
     /// Inlet lanes after the step (0 without an inlet): the moving inlet level
     /// (section 2.7), one spacing a lane.
     pub inlet_lanes: usize,
+    /// Free-surface pairs the contact condition corrected (`surface_contact`).
+    pub surface_contacts: usize,
     /// The split and merge pass at the end of the step (section 2.8): counts, and the
     /// fluid volume and momentum before and after each half.
     pub refine: refine::RefineStats,
@@ -554,7 +556,7 @@ impl Simulation {
         let sp = b.pressure_increment(s, &ctx)?; // 3. eqs. (11), (24)
         sec.pressure = laps.lap();
         b.correction(s, &ctx); // 4. eqs. (12), (13)
-        b.surface_contact(s, &ctx); // what p = 0 leaves out
+        let surface_contacts = b.surface_contact(s, &ctx); // what p = 0 leaves out
         let max_div = b.max_divergence(s, &ctx);
         b.final_positions(s, &ctx); // 5. eq. (14)
         sec.correction = laps.lap();
@@ -577,6 +579,7 @@ impl Simulation {
             refine,
             left_open,
             inlet_lanes: self.lanes.len(),
+            surface_contacts,
             near_wall: totals.near_wall,
             min_wall_distance: totals.min_wall_distance,
             step: self.step,
