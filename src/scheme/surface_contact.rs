@@ -101,15 +101,17 @@ mod tests {
         (p, lists, 0.1 * dx)
     }
 
+    /// Where the sort put the pair's small (dx^2) and large (2 dx^2) particle.
+    fn surface_pair(p: &Particles) -> (usize, usize) {
+        let small = (0..3).find(|&k| p.vol[k] < 0.015 && p.colour[k] == 0.0);
+        let large = (0..3).find(|&k| p.vol[k] > 0.015);
+        (small.unwrap(), large.unwrap())
+    }
+
     #[test]
     fn a_closing_surface_pair_closes_at_most_to_contact_and_keeps_its_momentum() {
         let (mut p, lists, dt) = pair();
-        let (i, j) = (
-            (0..3)
-                .find(|&k| p.vol[k] < 0.015 && p.colour[k] == 0.0)
-                .unwrap(),
-            (0..3).find(|&k| p.vol[k] > 0.015).unwrap(),
-        );
+        let (i, j) = surface_pair(&p);
         let mom = |p: &Particles| {
             (
                 p.vol[i] * p.u[i] + p.vol[j] * p.u[j],
@@ -141,12 +143,7 @@ mod tests {
     fn a_separating_or_slow_pair_is_left_alone() {
         for (ui, uj) in [(-1.0, 1.0), (0.5, -0.5)] {
             let (mut p, lists, dt) = pair();
-            let (i, j) = (
-                (0..3)
-                    .find(|&k| p.vol[k] < 0.015 && p.colour[k] == 0.0)
-                    .unwrap(),
-                (0..3).find(|&k| p.vol[k] > 0.015).unwrap(),
-            );
+            let (i, j) = surface_pair(&p);
             p.u[i] = ui;
             p.u[j] = uj;
             // The slow pair closes at 1.0; (0.8 dx - r_c) / dt = 1.96 is allowed.
