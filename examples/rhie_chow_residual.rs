@@ -56,18 +56,7 @@ fn main() {
 
 /// The stream onto the cylinder of `verification/stagnation.rs`.
 fn stream(x0: f64, t_end: f64, filter: bool) -> Simulation {
-    let channel = Channel {
-        name: "stagnation",
-        x: [x0, 8.0],
-        y: [-2.1, 2.1],
-        inlet: Some(1.0),
-        sides: "periodic",
-        cylinder: Some(1.0),
-        re: 180.0,
-        dx: 0.2,
-        t_end,
-        max_steps: None,
-    };
+    let channel = Channel::stagnation_stream(x0, t_end);
     let mut case = parse_case(&channel.toml(), "stagnation.toml").expect("case");
     case.rhie_chow.enabled = filter;
     // LAPLACIAN=fatehi-manzari: the consistent Laplacian (`[operators] laplacian`), whose

@@ -174,6 +174,24 @@ pub struct Channel<'a> {
 }
 
 impl Channel<'_> {
+    /// The stream of `verification/stagnation.rs` (a uniform stream from an inlet at
+    /// `x0`, periodic sides 4.2 apart, onto a cylinder D = 1 at the origin, Re = 180,
+    /// dx = 0.2) to `t_end`; also `examples/rhie_chow_residual.rs`'s.
+    pub fn stagnation_stream(x0: f64, t_end: f64) -> Channel<'static> {
+        Channel {
+            name: "stagnation",
+            x: [x0, 8.0],
+            y: [-2.1, 2.1],
+            inlet: Some(1.0),
+            sides: "periodic",
+            cylinder: Some(1.0),
+            re: 180.0,
+            dx: 0.2,
+            t_end,
+            max_steps: None,
+        }
+    }
+
     /// The case file text, ending with the `[free_surface]` table.
     pub fn toml(&self) -> String {
         let Channel {

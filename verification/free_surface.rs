@@ -37,6 +37,18 @@ fn build(points: &[(f64, f64)], period: Periodicity) -> Set {
     }
 }
 
+/// Lists and correction matrices of `p` (no periodicity) without reordering it, so
+/// that a test's particle indices stay those it pushed.
+fn in_storage_order(p: &Particles) -> (NeighbourLists, Geometry) {
+    let period = Periodicity::none();
+    let grid = CellGrid::build(&p.x, &p.y, 2.0 * H, &period);
+    let mut lists = NeighbourLists::default();
+    neighbours::build_lists(p, &grid, &period, &mut lists);
+    let mut geo = Geometry::default();
+    operators::correction_matrices(&p.vol, &lists, &mut geo);
+    (lists, geo)
+}
+
 fn detect_all(s: &mut Set) {
     // Paper defaults: scan radius h (Marrone et al. 2010), eigenvalue screen 0.75.
     let det = Detection {
@@ -574,12 +586,7 @@ fn a_particle_with_a_small_eigenvalue_is_free_surface() {
     for (k, &(.., c)) in nb.iter().enumerate() {
         p.colour[k + 1] = c;
     }
-    let period = Periodicity::none();
-    let grid = CellGrid::build(&p.x, &p.y, 2.0 * H, &period);
-    let mut lists = NeighbourLists::default();
-    neighbours::build_lists(&p, &grid, &period, &mut lists);
-    let mut geo = Geometry::default();
-    operators::correction_matrices(&p.vol, &lists, &mut geo);
+    let (lists, geo) = in_storage_order(&p);
     let i = (0..p.len())
         .find(|&i| p.x[i] == 0.0 && p.y[i] == 0.0)
         .unwrap();
@@ -632,12 +639,7 @@ fn a_droplet_against_a_wall_without_interior_neighbours_is_free_surface() {
         let k = p.push(kind, x * DX, y * DX, DX * DX, H);
         p.colour[k] = c;
     }
-    let period = Periodicity::none();
-    let grid = CellGrid::build(&p.x, &p.y, 2.0 * H, &period);
-    let mut lists = NeighbourLists::default();
-    neighbours::build_lists(&p, &grid, &period, &mut lists);
-    let mut geo = Geometry::default();
-    operators::correction_matrices(&p.vol, &lists, &mut geo);
+    let (lists, geo) = in_storage_order(&p);
     // The scan alone leaves it interior (the case the rule is for): lambda above
     // Marrone's surely-surface 0.2, and a neighbour in the umbrella.
     let lambda = operators::min_eigenvalue(&geo.m[0]);
@@ -736,12 +738,7 @@ fn a_lone_pair_diffuses() {
     let mut p = Particles::default();
     p.push(Kind::Fluid, 0.0, 0.0, DX * DX, H);
     p.push(Kind::Fluid, 0.08 * DX, 0.32 * DX, DX * DX, H);
-    let period = Periodicity::none();
-    let grid = CellGrid::build(&p.x, &p.y, 2.0 * H, &period);
-    let mut lists = NeighbourLists::default();
-    neighbours::build_lists(&p, &grid, &period, &mut lists);
-    let mut geo = Geometry::default();
-    operators::correction_matrices(&p.vol, &lists, &mut geo);
+    let (lists, geo) = in_storage_order(&p);
     for i in 0..2 {
         assert_eq!(lists.of(i).len(), 1);
         let u = [i as f64, 1.0 - i as f64];
@@ -768,13 +765,8 @@ fn a_nearly_collinear_neighbourhood_gets_a_bounded_gradient() {
     p.push(Kind::Fluid, 0.0, 0.0, DX * DX, H);
     p.push(Kind::Fluid, 1.45 * DX, -0.1 * DX, DX * DX, H);
     p.push(Kind::Fluid, -2.15 * DX, 0.02 * DX, DX * DX, H);
-    let period = Periodicity::none();
-    let grid = CellGrid::build(&p.x, &p.y, 2.0 * H, &period);
-    let mut lists = NeighbourLists::default();
-    neighbours::build_lists(&p, &grid, &period, &mut lists);
+    let (lists, mut geo) = in_storage_order(&p);
     assert_eq!(lists.of(0).len(), 2);
-    let mut geo = Geometry::default();
-    operators::correction_matrices(&p.vol, &lists, &mut geo);
     let lambda = operators::min_eigenvalue(&geo.m[0]);
     assert!(
         lambda < 0.02,
@@ -819,12 +811,7 @@ fn the_corners_and_wedges_of_a_lattice_keep_an_exact_gradient() {
                 }
             }
         }
-        let period = Periodicity::none();
-        let grid = CellGrid::build(&p.x, &p.y, 2.0 * H, &period);
-        let mut lists = NeighbourLists::default();
-        neighbours::build_lists(&p, &grid, &period, &mut lists);
-        let mut geo = Geometry::default();
-        operators::correction_matrices(&p.vol, &lists, &mut geo);
+        let (lists, mut geo) = in_storage_order(&p);
         let lambda = operators::min_eigenvalue(&geo.m[0]);
         assert!(
             lambda > operators::EIGEN_FLOOR,

@@ -13,18 +13,7 @@ use isph::testing::Channel;
 /// case at dx 0.2); at x0 = -4.1 the first particle on the axis is the regular first
 /// layer, half a spacing in front of the wall line.
 fn stream_onto_a_cylinder(x0: f64) -> Simulation {
-    let channel = Channel {
-        name: "stagnation",
-        x: [x0, 8.0],
-        y: [-2.1, 2.1],
-        inlet: Some(1.0),
-        sides: "periodic",
-        cylinder: Some(1.0),
-        re: 180.0,
-        dx: 0.2,
-        t_end: 2.0,
-        max_steps: None,
-    };
+    let channel = Channel::stagnation_stream(x0, 2.0);
     Simulation::new(parse_case(&channel.toml(), "stagnation.toml").unwrap())
 }
 
